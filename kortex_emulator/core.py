@@ -1,0 +1,233 @@
+"""The emulated arm's shared state: robot, clock, sessions, notifications, servoing, control.
+
+One ``EmulatorCore`` per emulator. Service modules (``kortex_emulator/services``) are thin
+translations between Kortex messages and the calls here. All robot access happens under
+``core.lock``; motion events from the robot are queued and published after each command and
+each physics batch, so notification frames never go out while the lock is held.
+
+Control rule with several sessions (documented in the README): any session may read; in
+single-level servoing the last motion command wins, whichever session sends it, and the motion
+it replaces ends with ACTION_ABORT; Stop and ApplyEmergencyStop are honoured from any session;
+in low-level servoing only the session that switched to it may send BaseCyclic commands
+(others get SESSION_NOT_IN_CONTROL) and high-level motion commands answer WRONG_SERVOING_MODE.
+"""
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from dataclasses import dataclass
+from typing import Optional
+
+from neucf_hw.kortex.errors import KortexError
+from neucf_hw.kortex.ids import uid
+from neucf_hw.pb import Base_pb2, Common_pb2, Errors_pb2
+
+from .clock import PhysicsClock
+from .config import EmulatorConfig
+from .notifications import Notifier
+from .sessions import Session, SessionRegistry
+
+log = logging.getLogger(__name__)
+
+ACTION_TOPIC = uid("Base.OnNotificationActionTopic")
+ARM_STATE_TOPIC = uid("Base.OnNotificationArmStateTopic")
+SERVOING_TOPIC = uid("Base.OnNotificationServoingModeTopic")
+
+
+@dataclass
+class _ActiveAction:
+    handle: Base_pb2.ActionHandle
+    session_id: int
+
+
+def motion_error(exc: Exception) -> KortexError:
+    """Map the robot's MotionError / IKError to a Kortex error with its sub-code."""
+    sub = getattr(exc, "sub_code", None) or "METHOD_FAILED"
+    message = getattr(exc, "message", None) or str(exc)
+    try:
+        return KortexError(message, Errors_pb2.ERROR_DEVICE, sub)
+    except ValueError:
+        return KortexError(f"{sub}: {message}", Errors_pb2.ERROR_DEVICE, Errors_pb2.METHOD_FAILED)
+
+
+class EmulatorCore:
+    def __init__(self, config: EmulatorConfig) -> None:
+        from .robot.arm import ArmSim, RobotConfig
+
+        self.config = config
+        robot_kwargs = dict(speed_limit=config.speed_limit, physics_dt=config.physics_dt)
+        robot_config = RobotConfig(**robot_kwargs)
+        if config.table_to_base is not None:
+            robot_config = _with_table(robot_config, config.table_to_base, config.plane_z_m)
+        self.arm = ArmSim(robot_config)
+        self.lock = threading.RLock()
+        self.clock = PhysicsClock(self.arm, self.lock, config.lockstep, config.physics_dt)
+        self.notifier = Notifier()
+        self.sessions = SessionRegistry(config.credentials, on_connection_timeout=self._connection_timeout,
+                                        on_session_closed=self._session_closed, rng_seed=config.seed or None)
+        self.servoing_mode = Base_pb2.SINGLE_LEVEL_SERVOING
+        self.low_level_owner: Optional[int] = None
+        self.motion_owner: Optional[int] = None  # session id that started the running motion
+        self.soft_twist_linear = config.speed_limit
+        self._actions: dict[int, _ActiveAction] = {}  # motion id -> action handle
+        self._events: list = []
+        self._events_lock = threading.Lock()
+        self._last_arm_state: Optional[int] = None
+        self.started_wall = time.monotonic()
+        self.arm.add_listener(self._on_motion_event)
+        self.clock.on_advance(self.publish_pending)
+
+    # ------------------------------------------------------------------ life
+    def start(self) -> None:
+        self.sessions.start_watchdog()
+        self.clock.start()
+
+    def stop(self) -> None:
+        self.clock.stop()
+        self.sessions.stop()
+        with self.lock:
+            if self.arm.busy:
+                self.arm.stop()
+        self.notifier.close()
+
+    # --------------------------------------------------------------- control
+    def check_can_move(self, session: Session) -> None:
+        """Gate for every high-level motion command."""
+        if self.servoing_mode == Base_pb2.LOW_LEVEL_SERVOING:
+            raise KortexError("the arm is in low-level servoing: set SINGLE_LEVEL_SERVOING for high-level commands",
+                              Errors_pb2.ERROR_DEVICE, Errors_pb2.WRONG_SERVOING_MODE)
+        if self.arm.in_fault:
+            raise KortexError("the arm is in fault (emergency stop): call ClearFaults first",
+                              Errors_pb2.ERROR_DEVICE, Errors_pb2.ROBOT_IN_FAULT)
+
+    def start_motion(self, session: Session, start, handle: Optional[Base_pb2.ActionHandle] = None) -> int:
+        """Run ``start()`` (an ArmSim call returning a motion id) under the lock, record its owner."""
+        self.check_can_move(session)
+        with self.lock:
+            try:
+                motion_id = start()
+            except Exception as exc:
+                if hasattr(exc, "sub_code"):
+                    raise motion_error(exc) from None
+                raise
+            self.motion_owner = session.id
+            if handle is not None:
+                self._actions[motion_id] = _ActiveAction(handle, session.id)
+        self.publish_pending()
+        return motion_id
+
+    def _connection_timeout(self, session: Session) -> None:
+        with self.lock:
+            if self.motion_owner == session.id and self.arm.busy:
+                log.warning("%s went silent: stopping the motion it started", session.label)
+                self.arm.stop()
+                self.motion_owner = None
+            if self.low_level_owner == session.id:
+                self.arm.set_low_level(False)
+                self.low_level_owner = None
+                self.servoing_mode = Base_pb2.SINGLE_LEVEL_SERVOING
+        self.publish_pending()
+
+    def _session_closed(self, session: Session, reason: str) -> None:
+        self.notifier.drop_connection(session.conn)
+        self._connection_timeout(session)
+
+    # ----------------------------------------------------------- notifications
+    def _on_motion_event(self, event) -> None:
+        with self._events_lock:
+            self._events.append(event)
+
+    def publish_pending(self) -> None:
+        with self._events_lock:
+            events, self._events = self._events, []
+        for event in events:
+            action = self._actions.get(event.motion_id)
+            if action is None:
+                continue
+            kind = event.kind
+            note = Base_pb2.ActionNotification()
+            note.handle.CopyFrom(action.handle)
+            note.timestamp.sec, note.timestamp.usec = self.timestamp()
+            if kind == "start":
+                note.action_event = Base_pb2.ACTION_START
+            elif kind == "end":
+                note.action_event = Base_pb2.ACTION_END
+                self._actions.pop(event.motion_id, None)
+            elif kind == "abort":
+                note.action_event = Base_pb2.ACTION_ABORT
+                sub = event.abort_sub_code or "CONTROL_MANUAL_STOP"
+                try:
+                    note.abort_details = Errors_pb2.SubErrorCodes.Value(sub)
+                except ValueError:
+                    note.abort_details = Errors_pb2.METHOD_FAILED
+                self._actions.pop(event.motion_id, None)
+            else:
+                continue
+            self.notifier.publish(ACTION_TOPIC, note)
+        self._publish_arm_state()
+
+    def arm_state(self) -> int:
+        if self.arm.in_fault:
+            return Common_pb2.ARMSTATE_IN_FAULT
+        if self.servoing_mode == Base_pb2.LOW_LEVEL_SERVOING:
+            return Common_pb2.ARMSTATE_SERVOING_LOW_LEVEL
+        return Common_pb2.ARMSTATE_SERVOING_READY
+
+    def _publish_arm_state(self) -> None:
+        state = self.arm_state()
+        if state == self._last_arm_state:
+            return
+        self._last_arm_state = state
+        note = Base_pb2.ArmStateNotification(active_state=state)
+        note.timestamp.sec, note.timestamp.usec = self.timestamp()
+        self.notifier.publish(ARM_STATE_TOPIC, note)
+
+    def publish_servoing_mode(self) -> None:
+        note = Base_pb2.ServoingModeNotification(servoing_mode=self.servoing_mode)
+        note.timestamp.sec, note.timestamp.usec = self.timestamp()
+        self.notifier.publish(SERVOING_TOPIC, note)
+        self._publish_arm_state()
+
+    # ---------------------------------------------------------------- scene
+    @property
+    def table(self):
+        from .robot.planar import DEFAULT_TABLE
+
+        return getattr(self.arm.config, "table_to_base", None) or DEFAULT_TABLE
+
+    def end_effector_cm(self) -> tuple[float, float]:
+        """The tool position projected into the table frame W (cm)."""
+        pose = self.arm.tool_pose()
+        return self.table.to_table(float(pose[0]), float(pose[1]))
+
+    def make_scene(self):
+        from .scene.render import CameraModel, RenderOptions
+        from .scene.scene import SceneModel
+
+        cam = self.config.camera
+        camera = CameraModel(width=cam.width, height=cam.height, fx=1400.0 * cam.width / 1920.0,
+                             fy=1400.0 * cam.width / 1920.0, height_cm=cam.height_above_table_m * 100.0,
+                             yaw_deg=cam.yaw_deg, tilt_deg=cam.tilt_deg)
+        options = RenderOptions(noise_sigma=cam.noise_sigma, shadows=True, seed=self.config.seed)
+        table = self.table
+
+        def ee():
+            with self.lock:
+                return self.end_effector_cm()
+
+        return SceneModel((52.0, 47.0), camera, options, ee, table.to_table(0.0, 0.0), fps=cam.fps)
+
+    def timestamp(self) -> tuple[int, int]:
+        t = self.arm.time
+        return int(t), int((t - int(t)) * 1e6)
+
+
+def _with_table(robot_config, matrix, plane_z):
+    """Apply a configured W->base placement of the table to the robot config."""
+    from dataclasses import replace
+
+    from .robot.planar import TableTransform
+
+    placement = TableTransform(matrix=matrix, plane_z=0.0 if plane_z is None else float(plane_z))
+    return replace(robot_config, table_to_base=placement)

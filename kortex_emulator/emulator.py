@@ -1,0 +1,82 @@
+"""``Emulator``: the whole Gen3-lite emulator in one object, for the CLI, tests and ``neucf run``.
+
+    with Emulator(EmulatorConfig(port=0, udp_port=0, scene_port=0, lockstep=True)) as emu:
+        url = emu.url   # kortex://admin:admin@127.0.0.1:PORT?udp_port=...
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import replace
+from typing import Optional
+
+from neucf_hw.kortex.server import KortexServer, ServiceTable
+
+from .config import EmulatorConfig
+from .core import EmulatorCore
+from .dispatcher import EmulatorDispatcher
+from .services import base_service, config_service, cyclic_service, session_service
+
+log = logging.getLogger(__name__)
+
+
+class Emulator:
+    def __init__(self, config: Optional[EmulatorConfig] = None) -> None:
+        self.config = config or EmulatorConfig()
+        self.config.validate()
+        self.core = EmulatorCore(self.config)
+        table = ServiceTable()
+        for module in (session_service, base_service, cyclic_service, config_service):
+            module.register(table, self.core)
+        self.table = table
+        self.server = KortexServer(EmulatorDispatcher(table, self.core), self.config.host, self.config.port,
+                                   self.config.udp_port)
+        self._scene_server = None
+        self.scene_port: Optional[int] = None
+        self.scene = None
+
+    def start(self) -> "Emulator":
+        self.server.start()
+        self.core.start()
+        if self.config.scene_port is not None:
+            from .scene.service import serve_scene
+
+            self.scene = self.core.make_scene()
+            self._scene_server, self.scene_port = serve_scene(self.core, self.scene, self.config.host,
+                                                              self.config.scene_port)
+        log.info("Gen3-lite emulator ready: %s (%s)", self.url, "lockstep" if self.config.lockstep else "real time")
+        return self
+
+    @property
+    def port(self) -> int:
+        return self.server.tcp_port
+
+    @property
+    def udp_port(self) -> Optional[int]:
+        return self.server.udp_port
+
+    @property
+    def url(self) -> str:
+        user, password = next(iter(self.config.credentials.items()))
+        query = []
+        if self.udp_port is not None:
+            query.append(f"udp_port={self.udp_port}")
+        q = ("?" + "&".join(query)) if query else ""
+        return f"kortex://{user}:{password}@{self.config.host}:{self.port}{q}"
+
+    def stop(self) -> None:
+        if self._scene_server is not None:
+            self._scene_server.stop(grace=0.5).wait(1.0)
+        self.server.stop()
+        self.core.stop()
+
+    def __enter__(self) -> "Emulator":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+def loopback_config(**overrides) -> EmulatorConfig:
+    """A config on free loopback ports in lockstep: what tests and embedded runs use."""
+    base = EmulatorConfig(host="127.0.0.1", port=0, udp_port=0, scene_port=0, lockstep=True)
+    return replace(base, **overrides)

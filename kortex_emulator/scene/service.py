@@ -1,0 +1,126 @@
+"""gRPC Scene service (proto/neucf_scene.proto): beacons, virtual camera, lockstep clock."""
+from __future__ import annotations
+
+import logging
+import math
+from concurrent import futures
+from typing import Optional
+
+import grpc
+
+from neucf_hw.pb import neucf_scene_pb2 as pb
+from neucf_hw.pb import neucf_scene_pb2_grpc as pb_grpc
+
+from .scene import SceneError, SceneModel, encode_image
+
+log = logging.getLogger(__name__)
+
+_KIND_TO_PB = {"target": pb.TARGET, "stop": pb.STOP}
+_PB_TO_KIND = {v: k for k, v in _KIND_TO_PB.items()}
+_ENCODING = {pb.ENCODING_UNSPECIFIED: "jpeg", pb.JPEG: "jpeg", pb.PNG: "png", pb.RAW_BGR: "raw"}
+
+
+def _beacon_pb(b) -> pb.Beacon:
+    return pb.Beacon(id=b.id, kind=_KIND_TO_PB[b.kind], x_cm=b.x_cm, y_cm=b.y_cm)
+
+
+class SceneServicer(pb_grpc.SceneServicer):
+    def __init__(self, core, scene: SceneModel) -> None:
+        self.core = core
+        self.scene = scene
+
+    def _abort(self, context, code, message: str):
+        context.abort(code, message)
+
+    def GetState(self, request, context):
+        return self._state()
+
+    def _state(self) -> pb.SceneState:
+        core = self.core
+        with core.lock:
+            ee = core.end_effector_cm()
+            z = float(core.arm.tool_pose()[2])
+        out = pb.SceneState(time_s=core.arm.time, lockstep=core.config.lockstep, physics_steps=core.clock.steps,
+                            end_effector_x_cm=ee[0], end_effector_y_cm=ee[1], end_effector_z_m=z,
+                            table_width_cm=self.scene.table_size_cm[0], table_height_cm=self.scene.table_size_cm[1])
+        out.beacons.extend(_beacon_pb(b) for b in self.scene.beacons())
+        return out
+
+    def PlaceBeacon(self, request, context):
+        kind = _PB_TO_KIND.get(request.kind)
+        if kind is None:
+            self._abort(context, grpc.StatusCode.INVALID_ARGUMENT, "beacon kind must be TARGET or STOP")
+        try:
+            return _beacon_pb(self.scene.place(kind, request.x_cm, request.y_cm, request.id))
+        except SceneError as exc:
+            self._abort(context, grpc.StatusCode.INVALID_ARGUMENT, str(exc))
+
+    def MoveBeacon(self, request, context):
+        try:
+            return _beacon_pb(self.scene.move(request.id, request.x_cm, request.y_cm))
+        except SceneError as exc:
+            code = grpc.StatusCode.NOT_FOUND if "no beacon" in str(exc) else grpc.StatusCode.INVALID_ARGUMENT
+            self._abort(context, code, str(exc))
+
+    def RemoveBeacon(self, request, context):
+        try:
+            self.scene.remove(request.id)
+        except SceneError as exc:
+            self._abort(context, grpc.StatusCode.NOT_FOUND, str(exc))
+        return pb.Empty()
+
+    def ClearBeacons(self, request, context):
+        self.scene.clear()
+        return pb.Empty()
+
+    def Advance(self, request, context):
+        if not self.core.config.lockstep:
+            self._abort(context, grpc.StatusCode.FAILED_PRECONDITION,
+                        "Advance needs an emulator started with --lockstep (it runs in real time)")
+        if not (math.isfinite(request.seconds) and 0 <= request.seconds <= 3600):
+            self._abort(context, grpc.StatusCode.INVALID_ARGUMENT, f"seconds {request.seconds} is not in [0, 3600]")
+        self.core.clock.advance(request.seconds)
+        return self._state()
+
+    def GetCameraInfo(self, request, context):
+        cam = self.scene.camera
+        out = pb.CameraInfo(width=cam.width, height=cam.height, fps=self.scene.fps)
+        for u, v in self.scene.table_corners_px():
+            out.table_corners_px.add(u=float(u), v=float(v))
+        return out
+
+    def _frame(self, request) -> pb.CameraFrame:
+        encoding = _ENCODING.get(request.encoding, "jpeg")
+        t = self.core.arm.time
+        image = self.scene.render()
+        data = encode_image(image, encoding, request.jpeg_quality or 90)
+        return pb.CameraFrame(width=image.shape[1], height=image.shape[0], encoding=request.encoding or pb.JPEG,
+                              data=data, time_s=t, index=self.scene.frame_index)
+
+    def GetFrame(self, request, context):
+        return self._frame(request)
+
+    def StreamFrames(self, request, context):
+        period = 1.0 / self.scene.fps
+        next_t = self.core.arm.time
+        clock = self.core.clock
+        while context.is_active():
+            if self.core.arm.time + 1e-9 >= next_t:
+                yield self._frame(request)
+                next_t += period
+                if next_t < self.core.arm.time:  # fell behind: skip frames, keep the period
+                    next_t = self.core.arm.time + period
+                continue
+            with clock.advanced:
+                clock.advanced.wait(timeout=period)
+
+
+def serve_scene(core, scene: SceneModel, host: str, port: int) -> tuple[grpc.Server, int]:
+    server = grpc.server(futures.ThreadPoolExecutor(max_workers=8, thread_name_prefix="scene"))
+    pb_grpc.add_SceneServicer_to_server(SceneServicer(core, scene), server)
+    bound = server.add_insecure_port(f"{host}:{port}")
+    if bound == 0:
+        raise OSError(f"cannot bind the scene service to {host}:{port}")
+    server.start()
+    log.info("scene service on %s:%d", host, bound)
+    return server, bound

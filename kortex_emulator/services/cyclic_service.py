@@ -1,0 +1,106 @@
+"""BaseCyclic: RefreshFeedback, Refresh, RefreshCommand, over TCP or UDP.
+
+Feedback is assembled from the robot state at the moment of the call. Commands are accepted
+only in LOW_LEVEL_SERVOING and only from the session that switched to it; actuator positions
+are degrees ([0, 360) as reported, any equivalent accepted) and go to ``ArmSim.low_level_command``,
+which rate-limits them so the safety limits hold whatever the client sends.
+"""
+from __future__ import annotations
+
+import math
+import threading
+
+import numpy as np
+
+from neucf_hw.kortex.errors import KortexError
+from neucf_hw.kortex.ids import uid
+from neucf_hw.kortex.server import ServiceTable
+from neucf_hw.pb import Base_pb2, BaseCyclic_pb2, Common_pb2, Errors_pb2
+
+from ..core import EmulatorCore
+from .base_service import signed180, wrap360
+
+
+class CyclicService:
+    def __init__(self, core: EmulatorCore) -> None:
+        self.core = core
+        self.arm = core.arm
+        self._frame_lock = threading.Lock()
+        self._frame_id = 0
+
+    def _feedback(self, frame_id: int | None = None) -> BaseCyclic_pb2.Feedback:
+        arm = self.arm
+        with self.core.lock:
+            q = wrap360(arm.joint_positions_deg())
+            qd = arm.joint_velocities_deg()
+            tau = arm.joint_torques()
+            pose = arm.tool_pose()
+            twist = arm.tool_twist()
+            commanded = arm.commanded_tool_pose()
+        fb = BaseCyclic_pb2.Feedback()
+        with self._frame_lock:
+            self._frame_id = (self._frame_id + 1) & 0xFFFFFFFF
+            fb.frame_id = self._frame_id if frame_id is None else frame_id
+        b = fb.base
+        b.active_state = self.core.arm_state()
+        b.arm_voltage, b.arm_current = 24.0, 0.8
+        b.temperature_cpu, b.temperature_ambient = 45.0, 25.0
+        b.imu_acceleration_z = 9.81
+        (b.tool_pose_x, b.tool_pose_y, b.tool_pose_z,
+         b.tool_pose_theta_x, b.tool_pose_theta_y, b.tool_pose_theta_z) = (float(v) for v in pose)
+        (b.tool_twist_linear_x, b.tool_twist_linear_y, b.tool_twist_linear_z,
+         b.tool_twist_angular_x, b.tool_twist_angular_y, b.tool_twist_angular_z) = (float(v) for v in twist)
+        (b.commanded_tool_pose_x, b.commanded_tool_pose_y, b.commanded_tool_pose_z,
+         b.commanded_tool_pose_theta_x, b.commanded_tool_pose_theta_y,
+         b.commanded_tool_pose_theta_z) = (float(v) for v in commanded)
+        for i in range(6):
+            a = fb.actuators.add()
+            a.position, a.velocity, a.torque = float(q[i]), float(qd[i]), float(tau[i])
+            a.current_motor = float(abs(tau[i]) * 0.1)
+            a.voltage, a.temperature_motor, a.temperature_core = 24.0, 35.0, 40.0
+        return fb
+
+    def _command(self, conn, cmd: BaseCyclic_pb2.Command) -> None:
+        session = self.core.sessions.require(conn)
+        core = self.core
+        if core.servoing_mode != Base_pb2.LOW_LEVEL_SERVOING:
+            raise KortexError("BaseCyclic commands need LOW_LEVEL_SERVOING (Base.SetServoingMode)",
+                              Errors_pb2.ERROR_DEVICE, Errors_pb2.WRONG_SERVOING_MODE)
+        if core.low_level_owner != session.id:
+            raise KortexError("another session holds low-level servoing", Errors_pb2.ERROR_DEVICE,
+                              Errors_pb2.SESSION_NOT_IN_CONTROL)
+        if len(cmd.actuators) != 6:
+            raise KortexError(f"expected 6 actuator commands, got {len(cmd.actuators)}", Errors_pb2.ERROR_DEVICE,
+                              Errors_pb2.CONTROL_ACTUATOR_COUNT_MISMATCH)
+        q = np.array([a.position for a in cmd.actuators], dtype=float)
+        if not all(math.isfinite(v) for v in q):
+            raise KortexError("an actuator position is not a finite number", Errors_pb2.ERROR_DEVICE,
+                              Errors_pb2.INVALID_PARAM)
+        with core.lock:
+            try:
+                self.arm.low_level_command(signed180(q))
+            except Exception as exc:
+                if hasattr(exc, "sub_code"):
+                    from ..core import motion_error
+
+                    raise motion_error(exc) from None
+                raise
+
+    def refresh(self, conn, msg):
+        cmd = msg.parse(BaseCyclic_pb2.Command)
+        self._command(conn, cmd)
+        return self._feedback(cmd.frame_id)
+
+    def refresh_command(self, conn, msg):
+        self._command(conn, msg.parse(BaseCyclic_pb2.Command))
+        return Common_pb2.Empty()
+
+    def refresh_feedback(self, conn, msg):
+        return self._feedback()
+
+
+def register(table: ServiceTable, core: EmulatorCore) -> None:
+    s = CyclicService(core)
+    table.register(uid("BaseCyclic.Refresh"), s.refresh)
+    table.register(uid("BaseCyclic.RefreshCommand"), s.refresh_command)
+    table.register(uid("BaseCyclic.RefreshFeedback"), s.refresh_feedback)
