@@ -16,10 +16,12 @@ Behaviour (the decisions the paper leaves open):
   velocity v0 (see :func:`cubic_with_initial_velocity`).  Its duration is the time left of the
   overall budget (start + T - now), at least ``min_segment_s``.  With no present target left
   the arm comes to a smooth stop and waits.
-- Stop: a present STOP beacon latches a stop.  From the current velocity v0 (speed u0) the
-  command follows v(tau) = v0 (1 - tau / Ts)^2 with Ts = 2 u0 / a_max: the velocity keeps its
-  direction and decreases monotonically to zero (no reversal), the deceleration never exceeds
-  ``stop_decel_cm_s2`` and the arm travels u0 Ts / 3 further along its current direction.
+- Stop: a present STOP beacon latches a stop (removing the stop beacon does not resume).
+  From the current velocity v0 (speed u0) the command follows v(tau) = v0 (1 - tau / Ts)^2 with
+  Ts = max(``stop_time_s``, 2 u0 / a_max): the velocity keeps its direction and decreases
+  monotonically to zero (no reversal), the deceleration (largest at tau = 0, 2 u0 / Ts) never
+  exceeds a_max = ``stop_decel_cm_s2`` and the arm travels u0 Ts / 3 further along its current
+  direction.  No position correction is added while stopping (it could pull backwards).
 - Speed: every segment is planned with a peak speed of at most ``plan_speed_fraction`` x
   ``max_speed_cm_s`` (1.5 D / T for a rest-to-rest cubic); if the requested duration would need
   more, the duration is stretched (x1.05 steps for the general case, closed form D * 1.5 / v for
@@ -131,11 +133,13 @@ class StopProfile:
     v0: np.ndarray
 
     @classmethod
-    def plan(cls, t0: float, p0: np.ndarray, v0: np.ndarray, max_decel: float) -> "StopProfile":
+    def plan(cls, t0: float, p0: np.ndarray, v0: np.ndarray, max_decel: float,
+             min_time: float = 0.0) -> "StopProfile":
         if max_decel <= 0:
             raise ValueError(f"stop deceleration must be > 0, got {max_decel}")
         speed = float(np.linalg.norm(v0))
-        return cls(t0, 2 * speed / max_decel, np.asarray(p0, float), np.asarray(v0, float))
+        Ts = max(min_time, 2 * speed / max_decel) if speed > 0 else 0.0
+        return cls(t0, Ts, np.asarray(p0, float), np.asarray(v0, float))
 
     @property
     def t_end(self) -> float:
@@ -176,7 +180,8 @@ class PolynomialController:
         *,
         max_speed_cm_s: float = 25.0,
         plan_speed_fraction: float = 0.9,
-        stop_decel_cm_s2: float = 5.0,
+        stop_decel_cm_s2: float = 25.0,
+        stop_time_s: float = 2.0,
         position_gain_per_s: float = 1.0,
         reach_tolerance_cm: float = 0.5,
         retarget_threshold_cm: float = 2.0,
@@ -195,6 +200,9 @@ class PolynomialController:
         self.max_speed = float(max_speed_cm_s)
         self.plan_speed = plan_speed_fraction * self.max_speed
         self.stop_decel = float(stop_decel_cm_s2)
+        if not stop_time_s >= 0:
+            raise ValueError(f"stop_time_s must be >= 0, got {stop_time_s}")
+        self.stop_time = float(stop_time_s)
         self.kp = float(position_gain_per_s)
         self.tol = float(reach_tolerance_cm)
         self.retarget_threshold = float(retarget_threshold_cm)
@@ -228,7 +236,7 @@ class PolynomialController:
         self._reached = False
 
     def _begin_stop(self, t: float, p: np.ndarray, v: np.ndarray) -> None:
-        self._stop = StopProfile.plan(t, p, v, self.stop_decel)
+        self._stop = StopProfile.plan(t, p, v, self.stop_decel, self.stop_time)
         self._segment = None
 
     def _out(self, vel: np.ndarray, ref: np.ndarray, phase: str, end: Optional[float]) -> PolyOutput:

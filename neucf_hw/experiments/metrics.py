@@ -157,6 +157,8 @@ def motion_stats(t: Sequence[float], x: Sequence[float], y: Sequence[float], **k
     out: dict[str, float] = {}
     out["accel_mean"], out["accel_sd"] = _mean_sd(at)
     out["jerk_mean"], out["jerk_sd"] = _mean_sd(jt)
+    out["accel_abs_mean"] = _mean_sd(np.abs(at))[0]
+    out["jerk_abs_mean"] = _mean_sd(np.abs(jt))[0]
     for i, ax in enumerate("xy"):
         out[f"accel_{ax}_mean"], out[f"accel_{ax}_sd"] = _mean_sd(d.a[:, i])
         out[f"jerk_{ax}_mean"], out[f"jerk_{ax}_sd"] = _mean_sd(d.j[:, i])

@@ -93,7 +93,7 @@ def test_moved_target_triggers_replan():
 
 
 def test_stop_decelerates_without_reversal():
-    ctrl = PolynomialController(27.5, stop_decel_cm_s2=0.5)
+    ctrl = PolynomialController(27.5, stop_decel_cm_s2=0.5, stop_time_s=0.0)
     scene = lambda t: [beacon(1, T_KIND, (27.0, 35.0))] + ([beacon(2, S_KIND, (10.0, 20.0))] if t >= 13 else [])
     log = run(ctrl, scene)
     phases = [r[4] for r in log]
@@ -106,6 +106,17 @@ def test_stop_decelerates_without_reversal():
     acc = np.abs(np.diff(speeds[i0:])) / 0.02
     assert np.max(acc) <= 0.5 + 1e-6
     assert 10 < y[-1] < 30 and speeds[-1] == 0
+    stop_t = log[phases.index("stopped")][0] - log[i0][0]
+    assert stop_t == pytest.approx(2 * speeds[i0 - 1] / 0.5, abs=0.05)  # Ts = 2 u0 / a_max
+
+
+def test_default_stop_lasts_stop_time():
+    ctrl = PolynomialController(27.5)
+    scene = lambda t: [beacon(1, T_KIND, (27.0, 35.0))] + ([beacon(2, S_KIND, (10.0, 20.0))] if t >= 13 else [])
+    log = run(ctrl, scene)
+    phases = [r[4] for r in log]
+    dur = log[phases.index("stopped")][0] - log[phases.index("stopping")][0]
+    assert dur == pytest.approx(2.0, abs=0.03)
 
 
 def test_waiting_then_stop_before_motion():
