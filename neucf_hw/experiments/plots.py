@@ -29,9 +29,14 @@ def _save(fig: "plt.Figure", path: PathLike) -> Path:
     return p
 
 
-def _markers(ax: "plt.Axes", markers: Optional[Mapping[str, float]]) -> None:
+MARKER_COLOURS_LIGHT = ("tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive")
+MARKER_COLOURS_DARK = ("white", "tab:red", "orange", "cyan", "magenta")  # on the viridis image
+
+
+def _markers(ax: "plt.Axes", markers: Optional[Mapping[str, float]],
+             colours: Sequence[str] = MARKER_COLOURS_LIGHT) -> None:
     for i, (label, t) in enumerate((markers or {}).items()):
-        ax.axvline(t, color=f"C{i + 3}", ls="--", lw=1, label=label)
+        ax.axvline(t, color=colours[i % len(colours)], ls="--", lw=1.5, label=label)
 
 
 def plot_xy_time(trajectories: Mapping[str, Trajectory], path: PathLike, *, title: str = "",
@@ -122,7 +127,7 @@ def plot_activity(activity: np.ndarray, t: Sequence[float], path: PathLike, *,
         im = ax.imshow(A, aspect="auto", origin="lower", cmap="viridis",
                        extent=(tt[0], tt[-1], d[0], d[-1]))
         fig.colorbar(im, ax=ax, label="activity")
-        _markers(ax, markers)
+        _markers(ax, markers, MARKER_COLOURS_DARK)
         ax.set_xlabel("time (s)")
         ax.set_ylabel("preferred direction (deg)")
         if markers:
