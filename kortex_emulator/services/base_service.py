@@ -71,15 +71,15 @@ def angles_from(msg: Base_pb2.JointAngles, count: int = 6) -> np.ndarray:
     if len(msg.joint_angles) != count:
         raise invalid(f"expected {count} joint angles, got {len(msg.joint_angles)}",
                       Errors_pb2.CONTROL_ACTUATOR_COUNT_MISMATCH)
-    values = np.zeros(count)
-    seen = set()
-    for ja in msg.joint_angles:
-        if ja.joint_identifier >= count or ja.joint_identifier in seen:
-            raise invalid(f"joint identifier {ja.joint_identifier} is invalid or repeated (joints are 0..{count - 1})")
-        if not math.isfinite(ja.value):
-            raise invalid(f"joint {ja.joint_identifier} angle is not a finite number")
-        seen.add(ja.joint_identifier)
-        values[ja.joint_identifier] = ja.value
+    values = np.array([ja.value for ja in msg.joint_angles], dtype=float)
+    if not np.all(np.isfinite(values)):
+        raise invalid("a joint angle is not a finite number")
+    ids = [ja.joint_identifier for ja in msg.joint_angles]
+    if sorted(ids) == list(range(count)):
+        out = np.zeros(count)
+        out[ids] = values
+        return out
+    # Kinova's own kinematics example leaves every joint_identifier at 0: take them by position
     return values
 
 
@@ -274,10 +274,13 @@ class BaseService:
         self.core.start_motion(self._session(conn), self._joint_speed_motion(msg.parse(Base_pb2.JointSpeeds)))
 
     def play_cartesian(self, conn, msg):
-        self.core.start_motion(self._session(conn), self._pose_motion(msg.parse(Base_pb2.ConstrainedPose)))
+        handle = Base_pb2.ActionHandle(action_type=Base_pb2.REACH_POSE, permission=ACTION_PERMISSION)
+        self.core.start_motion(self._session(conn), self._pose_motion(msg.parse(Base_pb2.ConstrainedPose)), handle)
 
     def play_joint(self, conn, msg):
-        self.core.start_motion(self._session(conn), self._joint_motion(msg.parse(Base_pb2.ConstrainedJointAngles)))
+        handle = Base_pb2.ActionHandle(action_type=Base_pb2.REACH_JOINT_ANGLES, permission=ACTION_PERMISSION)
+        self.core.start_motion(self._session(conn), self._joint_motion(msg.parse(Base_pb2.ConstrainedJointAngles)),
+                               handle)
 
     def execute_waypoints(self, conn, msg):
         wl = msg.parse(Base_pb2.WaypointList)

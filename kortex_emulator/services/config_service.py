@@ -82,6 +82,30 @@ class ConfigService:
         self._device(msg)
         return DeviceConfig_pb2.FirmwareVersion(firmware_version=(2 << 24) | (3 << 16) | 4)
 
+    def bootloader_version(self, conn, msg):
+        self._device(msg)
+        return DeviceConfig_pb2.BootloaderVersion(bootloader_version=(1 << 24) | (2 << 16))
+
+    def model_number(self, conn, msg):
+        device = self._device(msg)
+        return DeviceConfig_pb2.ModelNumber(model_number="EMU-L31-BASE" if device <= 1 else "EMU-L31-ACT")
+
+    def part_number(self, conn, msg):
+        device = self._device(msg)
+        return DeviceConfig_pb2.PartNumber(part_number=f"EMU-{device:04d}")
+
+    def serial_number(self, conn, msg):
+        device = self._device(msg)
+        return DeviceConfig_pb2.SerialNumber(serial_number=f"EMU{device:08d}")
+
+    def mac_address(self, conn, msg):
+        device = self._device(msg)
+        return DeviceConfig_pb2.MACAddress(mac_address=bytes([0x02, 0x4B, 0x45, 0x4D, 0x55, device & 0xFF]))
+
+    def part_number_revision(self, conn, msg):
+        self._device(msg)
+        return DeviceConfig_pb2.PartNumberRevision(part_number_revision="A")
+
 
 def register(table: ServiceTable, core: EmulatorCore) -> None:
     s = ConfigService(core)
@@ -92,3 +116,9 @@ def register(table: ServiceTable, core: EmulatorCore) -> None:
     table.register(uid("DeviceManager.ReadAllDevices"), s.read_all_devices)
     table.register(uid("DeviceConfig.GetDeviceType"), s.device_type)
     table.register(uid("DeviceConfig.GetFirmwareVersion"), s.firmware_version)
+    table.register(uid("DeviceConfig.GetBootloaderVersion"), s.bootloader_version)
+    table.register(uid("DeviceConfig.GetModelNumber"), s.model_number)
+    table.register(uid("DeviceConfig.GetPartNumber"), s.part_number)
+    table.register(uid("DeviceConfig.GetSerialNumber"), s.serial_number)
+    table.register(uid("DeviceConfig.GetMACAddress"), s.mac_address)
+    table.register(uid("DeviceConfig.GetPartNumberRevision"), s.part_number_revision)

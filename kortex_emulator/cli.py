@@ -1,0 +1,83 @@
+"""``kortex-emulator``: serve an emulated Gen3-lite on the Kortex ports until Ctrl-C / SIGTERM."""
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+import threading
+from dataclasses import replace
+
+from .config import EmulatorConfig
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="kortex-emulator", description="Kinova Gen3-lite emulator (Kortex API 2.x wire protocol)")
+    p.add_argument("--config", help="YAML or JSON file with emulator settings (command-line options override it)")
+    p.add_argument("--host", help="address to bind (default 127.0.0.1)")
+    p.add_argument("--port", type=int, help="TCP port for RPCs (default 10000; 0 picks a free port)")
+    p.add_argument("--udp-port", type=int, help="UDP port for cyclic data (default 10001)")
+    p.add_argument("--scene-port", type=int, help="gRPC port of the scene service (default 10010)")
+    p.add_argument("--no-scene", action="store_true", help="do not serve the scene service")
+    p.add_argument("--lockstep", action="store_true", help="emulator time advances only through Scene.Advance")
+    p.add_argument("--speed-limit", type=float, help="tool linear speed limit in m/s (default and maximum 0.25)")
+    p.add_argument("--user", action="append", metavar="NAME:PASSWORD", help="accepted credentials (default admin:admin)")
+    p.add_argument("--log-level", default="INFO", help="DEBUG, INFO, WARNING (default INFO)")
+    return p
+
+
+def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
+    cfg = EmulatorConfig.from_file(args.config) if args.config else EmulatorConfig()
+    changes = {}
+    for name in ("host", "port", "udp_port", "scene_port", "speed_limit"):
+        value = getattr(args, name)
+        if value is not None:
+            changes[name] = value
+    if args.no_scene:
+        changes["scene_port"] = None
+    if args.lockstep:
+        changes["lockstep"] = True
+    if args.user:
+        creds = {}
+        for item in args.user:
+            if ":" not in item:
+                raise ValueError(f"--user {item!r}: expected NAME:PASSWORD")
+            name, password = item.split(":", 1)
+            creds[name] = password
+        changes["credentials"] = creds
+    cfg = replace(cfg, **changes)
+    cfg.validate("command line")
+    return cfg
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=getattr(logging, args.log_level.upper(), logging.INFO),
+                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    log = logging.getLogger("kortex-emulator")
+    try:
+        cfg = config_from_args(args)
+    except ValueError as exc:
+        print(f"kortex-emulator: {exc}", file=sys.stderr)
+        return 2
+    from .emulator import Emulator
+
+    emulator = Emulator(cfg)
+    try:
+        emulator.start()
+    except OSError as exc:
+        print(f"kortex-emulator: cannot start: {exc}", file=sys.stderr)
+        return 1
+    scene = f", scene gRPC on {cfg.host}:{emulator.scene_port}" if emulator.scene_port else ""
+    log.info("serving %s%s; Ctrl-C to stop", emulator.url, scene)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    stop.wait()
+    log.info("stopping")
+    emulator.stop()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
