@@ -1,0 +1,225 @@
+"""Functions behind `neucf calibrate`, `neucf detect` and `neucf camera serve`.
+
+Each takes plain arguments and returns the text to print; ``add_arguments(subparsers)`` builds
+the three argparse subcommands, each with ``set_defaults(handler=...)`` where
+``handler(args) -> int`` prints and returns the exit code.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import threading
+from pathlib import Path
+from typing import Any, Sequence
+
+import cv2
+import numpy as np
+
+from ..beacons import BeaconKind
+from .annotate import draw_beacons, draw_calibration
+from .calibration import CORNER_ORDER, Calibration, calibrate_from_corners, load_calibration, save_calibration
+from .corners import find_table_corners
+from .detect import BeaconDetector, DetectorConfig, colors_with, parse_hsv_range
+from .errors import CameraError
+from .sources import read_one
+from .tracking import BeaconTracker
+
+
+def parse_corners(text: str) -> np.ndarray:
+    """'u,v;u,v;u,v[;u,v]' -> Nx2 (order: bottom-right, bottom-left, top-left[, top-right])."""
+    try:
+        pts = [tuple(float(c) for c in p.split(",")) for p in text.strip().split(";") if p.strip()]
+    except ValueError:
+        pts = []
+    if len(pts) not in (3, 4) or any(len(p) != 2 for p in pts):
+        raise ValueError(f"corners {text!r}: expected 'u,v;u,v;u,v[;u,v]' "
+                         f"({', '.join(CORNER_ORDER)})")
+    return np.array(pts, float)
+
+
+def _fmt_matrix(m: np.ndarray) -> str:
+    return "\n".join("  [" + ", ".join(f"{v: .6g}" for v in row) + "]" for row in m)
+
+
+def summary(cal: Calibration) -> str:
+    lines = [f"calibration {cal.name or '(unnamed)'}: {cal.resolution[0]}x{cal.resolution[1]}, "
+             f"table {cal.table_size_cm[0]:g} x {cal.table_size_cm[1]:g} cm, model {cal.model}"]
+    for name, (u, v) in zip(CORNER_ORDER, cal.corners_px):
+        lines.append(f"  {name:12s} ({u:.2f}, {v:.2f}) px")
+    lines.append("affine M (pixel -> W cm):")
+    lines.append(_fmt_matrix(cal.affine))
+    if cal.homography is not None:
+        lines.append("homography H (pixel -> W cm):")
+        lines.append(_fmt_matrix(cal.homography))
+    for k, v in cal.residuals_cm.items():
+        lines.append(f"residual {k}: {v:.4f} cm")
+    if "affine_fourth_corner" in cal.residuals_cm and cal.residuals_cm["affine_fourth_corner"] > 0.5:
+        lines.append("  (the affine misses the 4th corner by > 0.5 cm: the camera is not overhead; "
+                     "detection uses the homography)")
+    lines.append(f"scale {cal.px_per_cm():.2f} px/cm at the table centre")
+    if cal.camera_center_cm is not None:
+        x, y, h = cal.camera_center_cm
+        lines.append(f"camera centre W ({x:.1f}, {y:.1f}) cm, {h:.1f} cm above the table "
+                     "(ball parallax corrected)")
+    else:
+        lines.append("camera centre unknown (give --focal-px or --camera-height-cm): ball positions "
+                     "are not corrected for parallax (~4% of the distance from the camera's nadir)")
+    return "\n".join(lines)
+
+
+def calibrate(source: str | None = None, image: str | Path | None = None, corners: str | None = None,
+              auto: bool = False, table: Sequence[float] = (52.0, 47.0), out: str | Path = "calib/default.yaml",
+              focal_px: float | None = None, camera_height_cm: float | None = None,
+              name: str | None = None) -> str:
+    """Calibrate from one frame (of a source URL or an image file); write out and an annotated PNG."""
+    if (source is None) == (image is None):
+        raise ValueError("give exactly one of source (a URL) or image (a file)")
+    if (corners is None) == (not auto):
+        raise ValueError("give either corners ('u,v;u,v;u,v[;u,v]') or auto=True")
+    frame = read_one(source if source is not None else str(image))
+    img = frame.image
+    c = parse_corners(corners) if corners is not None else find_table_corners(img)
+    out_p = Path(out)
+    cal = calibrate_from_corners(c, table, (img.shape[1], img.shape[0]),
+                                 source=source if source is not None else str(image),
+                                 name=name or out_p.stem, focal_px=focal_px, camera_height_cm=camera_height_cm)
+    save_calibration(cal, out_p)
+    png = out_p.with_suffix(".png")
+    cv2.imwrite(str(png), draw_calibration(img, cal))
+    return summary(cal) + f"\nwrote {out_p} and {png}"
+
+
+def detect(image: str | Path, calib: str | Path | Calibration, as_json: bool = False,
+           config: DetectorConfig = DetectorConfig(), annotated: str | Path | None = None) -> str:
+    """Detect beacons in one image; text (or JSON) with each beacon's colour and W position."""
+    cal = calib if isinstance(calib, Calibration) else load_calibration(calib)
+    frame = read_one(str(image))
+    dets = BeaconDetector(cal, config).detect(frame.image)
+    states = BeaconTracker(cal.table_size_cm).update(dets, 0.0)
+    if annotated is not None:
+        cv2.imwrite(str(annotated), draw_beacons(frame.image, states))
+    if as_json:
+        return json.dumps([{"id": s.id, "kind": s.kind.value, "color": _color(s.kind),
+                            "x_cm": round(s.table_cm[0], 3), "y_cm": round(s.table_cm[1], 3),
+                            "u_px": round(s.pixel[0], 2), "v_px": round(s.pixel[1], 2)} for s in states], indent=2)
+    if not states:
+        return "no beacons found"
+    return "\n".join(f"{_color(s.kind):6s} ({s.kind.value}) at x={s.table_cm[0]:.2f} cm, y={s.table_cm[1]:.2f} cm"
+                     f"  [pixel {s.pixel[0]:.1f}, {s.pixel[1]:.1f}]" for s in states)
+
+
+def _color(kind: BeaconKind) -> str:
+    return {BeaconKind.TARGET: "orange", BeaconKind.STOP: "green"}[kind]
+
+
+def serve(source: str, calib: str | Path | Calibration, port: int = 50061, host: str = "127.0.0.1",
+          config: DetectorConfig = DetectorConfig(), stop_event: threading.Event | None = None) -> str:
+    """Run the camera service until Ctrl-C (or stop_event); returns a closing line."""
+    from .service import serve as _serve
+
+    server = _serve(source, calib, port, host, detector=config)
+    print(f"camera service on {server.address} (source {source}); Ctrl-C to stop", flush=True)
+    ev = stop_event or threading.Event()
+    if stop_event is None and threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, lambda *_: ev.set())
+        signal.signal(signal.SIGTERM, lambda *_: ev.set())
+    try:
+        while not ev.wait(0.5):
+            if not server.service._thread.is_alive():
+                break
+    finally:
+        frames = server.service._frames
+        err = server.service._error
+        server.stop()
+    return f"camera service stopped after {frames} frames" + (f": {err}" if err else "")
+
+
+# -- argparse wiring -------------------------------------------------------------------------
+
+def _table(text: str) -> tuple[float, float]:
+    try:
+        w, h = (float(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"table size {text!r}: expected WxH in cm, e.g. 52x47") from None
+    return w, h
+
+
+def _config(args: argparse.Namespace) -> DetectorConfig:
+    over = {}
+    if getattr(args, "orange_hsv", None):
+        over[BeaconKind.TARGET] = parse_hsv_range(args.orange_hsv)
+    if getattr(args, "green_hsv", None):
+        over[BeaconKind.STOP] = parse_hsv_range(args.green_hsv)
+    return DetectorConfig(colors=colors_with(over))
+
+
+def _run(fn: Any, *a: Any, **kw: Any) -> int:
+    try:
+        print(fn(*a, **kw))
+    except (CameraError, ValueError, OSError) as e:
+        print(f"error: {e}")
+        return 1
+    return 0
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    return _run(calibrate, source=args.source, image=args.image, corners=args.corners, auto=args.auto,
+                table=args.table, out=args.out, focal_px=args.focal_px, camera_height_cm=args.camera_height_cm)
+
+
+def _cmd_detect(args: argparse.Namespace) -> int:
+    try:
+        cfg = _config(args)
+    except ValueError as e:
+        print(f"error: {e}")
+        return 1
+    return _run(detect, args.image, args.calib, as_json=args.json, config=cfg, annotated=args.annotated)
+
+
+def _cmd_serve(args: argparse.Namespace) -> int:
+    try:
+        cfg = _config(args)
+    except ValueError as e:
+        print(f"error: {e}")
+        return 1
+    return _run(serve, args.source, args.calib, port=args.port, host=args.host, config=cfg)
+
+
+def _color_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--orange-hsv", help="target colour range 'h,s,v-h,s,v' (hue 0-179), default 3,110,60-24,255,255")
+    p.add_argument("--green-hsv", help="stop colour range 'h,s,v-h,s,v', default 38,70,40-88,255,255")
+
+
+def add_arguments(subparsers: Any) -> None:
+    """Add `calibrate`, `detect` and `camera serve` to an argparse subparsers object."""
+    p = subparsers.add_parser("calibrate", help="camera -> table calibration from 3 or 4 table corners")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--source", help="frame source URL (v4l2:///dev/video0, file:///..., emulator://...)")
+    src.add_argument("--image", help="image file")
+    how = p.add_mutually_exclusive_group(required=True)
+    how.add_argument("--corners", help="'u,v;u,v;u,v[;u,v]': bottom-right (W origin), bottom-left, top-left[, top-right]")
+    how.add_argument("--auto", action="store_true", help="find the table corners automatically")
+    p.add_argument("--table", type=_table, default=(52.0, 47.0), help="table size WxH cm (default 52x47)")
+    p.add_argument("--out", type=Path, default=Path("calib/default.yaml"), help="output .yaml or .json")
+    p.add_argument("--focal-px", type=float, help="camera focal length in pixels (enables parallax correction)")
+    p.add_argument("--camera-height-cm", type=float, help="camera height above the table (parallax correction)")
+    p.set_defaults(handler=_cmd_calibrate)
+
+    p = subparsers.add_parser("detect", help="detect beacons in an image")
+    p.add_argument("image", help="image file (or a source URL: its first frame)")
+    p.add_argument("--calib", required=True, type=Path, help="calibration file")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.add_argument("--annotated", type=Path, help="write an annotated image here")
+    _color_args(p)
+    p.set_defaults(handler=_cmd_detect)
+
+    p = subparsers.add_parser("camera", help="camera service")
+    sub = p.add_subparsers(dest="camera_command", required=True)
+    s = sub.add_parser("serve", help="stream beacon states over gRPC")
+    s.add_argument("--source", required=True, help="frame source URL")
+    s.add_argument("--calib", required=True, type=Path, help="calibration file")
+    s.add_argument("--port", type=int, default=50061)
+    s.add_argument("--host", default="127.0.0.1")
+    _color_args(s)
+    s.set_defaults(handler=_cmd_serve)
