@@ -58,7 +58,7 @@ class ConfigService:
                               Errors_pb2.ERROR_DEVICE, Errors_pb2.VALUE_IS_ABOVE_MAXIMUM)
         with self.core.lock:
             self.core.soft_twist_linear = float(value)
-            self.arm.set_speed_limit(float(value))
+            _set_linear_limit(self.arm, float(value))
         return Common_pb2.Empty()
 
     def read_all_devices(self, conn, msg):
@@ -105,6 +105,17 @@ class ConfigService:
     def part_number_revision(self, conn, msg):
         self._device(msg)
         return DeviceConfig_pb2.PartNumberRevision(part_number_revision="A")
+
+
+def _set_linear_limit(arm, value: float) -> None:
+    setter = getattr(arm, "set_speed_limit", None)
+    if setter is not None:
+        setter(value)
+        return
+    from dataclasses import replace
+
+    arm.lim = replace(arm.lim, lin_v=value)
+    arm.config.speed_limit = value
 
 
 def register(table: ServiceTable, core: EmulatorCore) -> None:

@@ -276,6 +276,8 @@ class KortexServer:
                 data, addr = udp.recvfrom(MAX_UDP_DATAGRAM + 1)
             except OSError:
                 return
+            if not addr:  # the socket was shut down
+                return
             peer = (addr[0], addr[1])
             with self._lock:
                 conn = self._udp_conns.get(peer)
