@@ -1,0 +1,254 @@
+"""NeuCF controller: beacon states + end-effector state in, planar velocity command out.
+
+Loop idiom (call at the control rate, e.g. every 25 ms):
+
+    ctrl = NeuCFController(NeuCFParams(), seed=1)
+    out = ctrl.step(beacons, EndEffectorState(position_cm=(x, y), velocity_cm_s=(vx, vy)), t)
+
+Each call syncs the internal plant's position to the measured one, runs as many field/plant steps
+as the clock needs, and returns the internal plant's mean velocity over them (real cm/s, capped at
+max_speed_cm_s with the direction kept). See MODEL.md for the model and every choice made here.
+"""
+from __future__ import annotations
+
+import logging
+import math
+from typing import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..beacons import BeaconKind, BeaconState
+from .architecture import NeuCFFields, TargetCue
+from .params import NeuCFParams
+from .plant import GOAL, POS, VEL, plant_matrices
+from .policy import (
+    blended_command,
+    costs_to_go,
+    neuron_directions,
+    neuron_goals,
+    reach_gains,
+    relative_desirability,
+    stop_gains,
+)
+from .recorder import TrialRecorder
+from .states import ControlOutput, EndEffectorState, Phase
+
+log = logging.getLogger(__name__)
+Array = NDArray[np.float64]
+
+
+class NeuCFController:
+    def __init__(self, params: NeuCFParams | None = None, seed: int = 0) -> None:
+        self.params = params if params is not None else NeuCFParams()
+        self.params.validate()
+        self.seed = seed
+        p = self.params
+        self.reach_gains = reach_gains(p.plant)
+        self.stop_gains = stop_gains(p.plant, p.stop_horizon, p.stop_effort, p.stop_nominal_speed)
+        self._A, self._B = plant_matrices(p.plant)
+        self._size = p.reach.size
+        self._phis = neuron_directions(self._size)
+        self._deg_per_neuron = 180.0 / (self._size - 1)
+        self.history = TrialRecorder()
+        self._outcomes: dict[int, float] = dict(p.expected_outcome)
+        self.reset()
+
+    # ----------------------------------------------------------------- public
+    def reset(self) -> None:
+        """Back to the initial state; the same seed replays the same noise."""
+        self.rng = np.random.default_rng(self.seed)
+        self.fields = NeuCFFields(self.params, self.rng)
+        self.x = np.zeros(10)
+        self.phase = Phase.WAITING
+        self._moving = False
+        self._t_last: float | None = None
+        self._t_next = 0.0
+        self._target_id: int | None = None
+        self._target_cm: tuple[float, float] | None = None
+        self._nu = np.zeros(self._size)
+        self._reached_scene: dict[int, tuple[float, float]] | None = None
+        self._excluded_id: int | None = None
+        self._capture_id: int | None = None
+        self._last_velocity = (0.0, 0.0)
+        self._scene: dict[int, tuple[float, float]] = {}
+        self._stop_seen = False
+        self._onset_marked = False
+        self.history.clear()
+
+    def set_expected_outcome(self, beacon_id: int, value: float) -> None:
+        """Expected outcome (reward) of a target beacon; values are normalised to the best one."""
+        if not math.isfinite(value) or value < 0:
+            raise ValueError(f"expected outcome must be finite and >= 0, got {value}")
+        self._outcomes[beacon_id] = float(value)
+
+    def step(self, beacons: Sequence[BeaconState], ee: EndEffectorState, t: float) -> ControlOutput:
+        p = self.params
+        if self._t_last is not None and t < self._t_last:
+            raise ValueError(f"time went backwards: t={t} < previous {self._t_last}")
+        pos = np.asarray(ee.position_cm, dtype=float)
+        vel = np.asarray(ee.velocity_cm_s, dtype=float) * p.time_scale  # model units
+        if self._t_last is None:
+            self.x[:] = 0.0
+            self.x[VEL] = vel
+            self._t_next = t
+            self.x[POS] = pos
+        # position feedback: pull the internal plant toward the measurement (1 = replace it)
+        self.x[POS] += p.position_sync * (pos - self.x[POS])
+        self._t_last = t
+
+        targets = [b for b in beacons if b.kind is BeaconKind.TARGET and b.present]
+        stop_present = any(b.kind is BeaconKind.STOP and b.present for b in beacons)
+        self._mark_events(targets, stop_present, t)
+
+        n = 0
+        while self._t_next <= t + 1e-9:
+            n += 1
+            self._t_next += p.step_s
+            if n >= p.max_substeps and self._t_next <= t:
+                log.warning("NeuCF step gap of %.3f s: skipping ahead", t - self._t_next)
+                self._t_next = t + p.step_s
+        if n:
+            vsum = np.zeros(2)
+            for _ in range(n):
+                vsum += self._substep(targets, stop_present)
+            v = vsum / n / p.time_scale
+            speed = float(np.hypot(*v))
+            if speed > p.max_speed_cm_s:
+                v = v * (p.max_speed_cm_s / speed)
+            self._last_velocity = (float(v[0]), float(v[1]))
+        out = ControlOutput(
+            velocity_cm_s=self._last_velocity,
+            reference_cm=(float(pos[0]), float(pos[1])),
+            phase=self.phase,
+            activity=self.fields.reach.output,
+            desirability=self._nu.copy(),
+            target_id=self._target_id,
+            target_cm=self._target_cm,
+        )
+        if p.record:
+            if self._moving and not self._onset_marked:
+                self.history.mark(t, "movement_onset")
+                self._onset_marked = True
+            self.history.add(t, out, (float(pos[0]), float(pos[1])), self.fields.pause_level)
+        return out
+
+    # -------------------------------------------------------------- internals
+    def _mark_events(self, targets: list[BeaconState], stop_present: bool, t: float) -> None:
+        scene = {b.id: b.table_cm for b in targets}
+        if scene and not self._scene and not self.history.event_times("target_onset"):
+            self.history.mark(t, "target_onset")
+        elif self.history.event_times("target_onset") and self._scene_changed(self._scene, scene):
+            self.history.mark(t, "switch_cue")
+        if stop_present and not self._stop_seen:
+            self.history.mark(t, "stop_cue")
+        self._stop_seen = stop_present
+        self._scene = scene
+
+    def _scene_changed(self, old: dict[int, tuple[float, float]], new: dict[int, tuple[float, float]]) -> bool:
+        if set(old) != set(new):
+            return True
+        r = self.params.release_cm
+        return any(math.dist(old[i], new[i]) > r for i in old)
+
+    def _cues(self, targets: list[BeaconState], pos: Array) -> tuple[list[TargetCue], list[BeaconState], Array]:
+        """Targets as field cues (direction in neuron units, value) and their distances."""
+        p = self.params
+        if self._excluded_id is not None:
+            ex = [b for b in targets if b.id == self._excluded_id]
+            if not ex or math.dist(ex[0].table_cm, pos) > p.release_cm:
+                self._excluded_id = None
+        used = [b for b in targets if b.id != self._excluded_id]
+        cues, dists = [], []
+        for b in used:
+            dx, dy = b.table_cm[0] - pos[0], b.table_cm[1] - pos[1]
+            theta = math.degrees(math.atan2(dy, dx))
+            if theta < 0:  # behind the hand: the half-plane field cannot encode it, use the edge
+                theta = 0.0 if theta > -90.0 else 180.0
+            value = self._outcomes.get(b.id, p.default_outcome)
+            cues.append(TargetCue(neuron=theta / self._deg_per_neuron, value=value))
+            dists.append(math.hypot(dx, dy))
+        return cues, used, np.array(dists)
+
+    def _substep(self, targets: list[BeaconState], stop_present: bool) -> Array:
+        p = self.params
+        pos = self.x[POS].copy()
+        speed = float(np.hypot(*self.x[VEL])) / p.time_scale
+        if self.phase is Phase.REACHED and not self._scene_changed(self._reached_scene or {}, {b.id: b.table_cm for b in targets}):
+            cues, used, dists = [], [], np.zeros(0)
+        else:
+            if self.phase is Phase.REACHED:  # scene changed: decide again, ignoring the target in hand
+                self._excluded_id = self._target_id
+                self.phase = Phase.DECIDING
+            cues, used, dists = self._cues(targets, pos)
+
+        goals = None
+        if cues:
+            centres = np.array([c.neuron for c in cues])
+            nearest = np.argmin(np.abs(np.arange(self._size)[:, None] - centres[None, :]), axis=1)
+            goals = neuron_goals(pos, dists[nearest], self._phis)
+        costs = costs_to_go(self.reach_gains, self.x, goals) if goals is not None else None
+        self.fields.step(cues, stop_present, costs)
+        f = self.fields.reach.output
+        nu = relative_desirability(f, p.active_threshold) if cues else np.zeros(self._size)
+        pause_on = self.fields.pause_level > p.pause_threshold
+
+        reach = False
+        captured = self._capture_id is not None and any(b.id == self._capture_id for b in used)
+        if not captured or pause_on:
+            self._capture_id = None
+        if pause_on:
+            self._moving = False
+            self.phase = Phase.STOPPING if speed > p.stopped_speed_cm_s else Phase.STOPPED
+        elif self.phase is Phase.REACHED:
+            pass
+        elif not cues:
+            self._moving = False
+            self.phase = Phase.WAITING
+        else:
+            if not self._moving and f.max() > p.initiation_threshold and nu.any():
+                self._moving = True
+            if self._moving and not nu.any() and not captured:
+                self._moving = False
+            if self._moving:
+                self.phase = Phase.MOVING
+                reach = True
+            else:
+                self.phase = Phase.DECIDING
+
+        if reach:
+            assert goals is not None
+            if captured:
+                k = [b.id for b in used].index(self._capture_id)
+            else:
+                phi_bar = math.atan2(float(nu @ np.sin(self._phis)), float(nu @ np.cos(self._phis)))
+                centre = math.degrees(phi_bar) / self._deg_per_neuron
+                k = int(np.argmin([abs(c.neuron - centre) for c in cues]))
+                if dists[k] < p.capture_radius_cm:
+                    self._capture_id = used[k].id
+            self._target_id, self._target_cm = used[k].id, used[k].table_cm
+            if dists[k] < p.reach_tolerance_cm and speed < p.reach_speed_cm_s:
+                self.phase = Phase.REACHED
+                self._moving = False
+                self._reached_scene = {b.id: b.table_cm for b in targets}
+                self._capture_id = None
+                reach = False
+        elif self.phase is not Phase.REACHED:
+            self._target_id, self._target_cm = None, None
+
+        self._nu = nu if reach else np.zeros(self._size)
+        if reach and self._capture_id is not None:
+            # capture zone: the direction code is singular as r -> 0, so the winning target's own
+            # controller (goal exactly on the target) finishes the reach
+            xs = self.x.copy()
+            xs[GOAL] = self._target_cm
+            u = -self.reach_gains.L0 @ xs
+        elif reach:
+            u = blended_command(self.reach_gains, self.x, goals, nu)
+        else:
+            xs = self.x.copy()
+            xs[GOAL] = xs[POS]  # zero-displacement goal (the braking gains ignore position anyway)
+            u = -self.stop_gains.L0 @ xs
+        v = self.x[VEL].copy()
+        self.x = self._A @ self.x + self._B @ u
+        return v

@@ -1,0 +1,96 @@
+"""All NeuCF parameters in one frozen tree. Values and their sources: MODEL.md."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Mapping
+
+from .fields import FieldParams
+from .plant import PlantParams
+
+
+def _input_field() -> FieldParams:
+    return FieldParams(tau=5.0, h=-5.0, c_exc=0.0, c_inh=0.0, g_inh=0.8, noise=0.25)
+
+
+def _reach_field() -> FieldParams:
+    return FieldParams(
+        tau=5.0, h=-5.0, c_exc=18.0, sigma_exc=5.0, c_inh=30.0, sigma_inh=40.0, g_inh=0.8, noise=0.25
+    )
+
+
+def _pause_field() -> FieldParams:
+    # Ours (reference section 5 leaves it open): fast, weakly self-exciting, no inhibition.
+    return FieldParams(tau=3.0, h=-5.0, c_exc=2.0, sigma_exc=5.0, c_inh=0.0, g_inh=0.0, noise=0.25)
+
+
+@dataclass(frozen=True)
+class InputParams:
+    """How beacons become field stimuli and how fields couple into the reach planning field."""
+
+    stim_sigma_deg: float = 5.0
+    spatial_amplitude: float = 14.0  # 2 x stimCoeff 7
+    spatial_floor_mean: float = 0.15
+    spatial_floor_std: float = 0.05
+    outcome_gain: float = 10.0
+    outcome_noise_std: float = 0.05
+    cost_noise_std: float = 0.05
+    cost_gain: float = 10.0
+    stop_amplitude: float = 10.0  # uniform input to the pause field while a STOP beacon is present
+    proactive_pause: float = 0.0  # tonic input to the pause field (proactive control), 0 = off
+    w_spatial: float = 8.0  # spatial input -> reach (+)
+    w_outcome: float = 0.2  # expected outcome -> reach (+)
+    w_cost: float = 0.1  # reach cost -> reach (-)
+    w_pause: float = 20.0  # mean pause output -> every reach neuron (-)
+
+
+@dataclass(frozen=True)
+class NeuCFParams:
+    spatial: FieldParams = field(default_factory=_input_field)
+    outcome: FieldParams = field(default_factory=_input_field)
+    reach: FieldParams = field(default_factory=_reach_field)
+    pause: FieldParams = field(default_factory=_pause_field)
+    inputs: InputParams = field(default_factory=InputParams)
+    plant: PlantParams = field(default_factory=lambda: PlantParams(horizon=140, effort=1e-5))
+    stop_horizon: int = 50  # steps of the braking (zero-displacement) controller
+    stop_effort: float = 1e-5
+    stop_nominal_speed: float = 80.0  # model units/s (= 16 cm/s real) for the braking gains' SDN moment
+    # clock
+    time_scale: float = 5.0  # real seconds per model second; model step 5 ms -> 25 ms real
+    max_substeps: int = 40  # per step() call; a longer gap is skipped, not replayed
+    # decisions
+    active_threshold: float = 0.2  # f(u) above this: neuron's controller is active
+    initiation_threshold: float = 0.9  # max f(u) above this: movement starts
+    pause_threshold: float = 0.5  # mean pause output above this: stop
+    # arm mapping
+    max_speed_cm_s: float = 25.0
+    capture_radius_cm: float = 2.0  # within this of the selected target, its own controller finishes
+    reach_tolerance_cm: float = 0.4
+    reach_speed_cm_s: float = 0.5
+    stopped_speed_cm_s: float = 0.2
+    release_cm: float = 2.0  # a reached target must move this far to count as new
+    position_sync: float = 1.0  # per call, fraction of (measured - internal) position taken over
+    expected_outcome: Mapping[int, float] = field(default_factory=dict)  # beacon id -> value (default 1)
+    default_outcome: float = 1.0
+    record: bool = True
+
+    @property
+    def step_s(self) -> float:
+        """Real seconds per field/plant step."""
+        return self.plant.dt * self.time_scale
+
+    def validate(self) -> None:
+        for name in ("spatial", "outcome", "reach", "pause"):
+            getattr(self, name).validate(name)
+            if getattr(self, name).size != self.reach.size:
+                raise ValueError(f"NeuCFParams.{name}.size must equal reach.size")
+        self.plant.validate()
+        if self.time_scale <= 0:
+            raise ValueError(f"NeuCFParams.time_scale must be > 0, got {self.time_scale}")
+        if not 0 < self.active_threshold < self.initiation_threshold < 1:
+            raise ValueError("need 0 < active_threshold < initiation_threshold < 1")
+        if not 0 < self.max_speed_cm_s:
+            raise ValueError(f"NeuCFParams.max_speed_cm_s must be > 0, got {self.max_speed_cm_s}")
+        if not 0 < self.position_sync <= 1:
+            raise ValueError(f"NeuCFParams.position_sync must be in (0, 1], got {self.position_sync}")
+        if self.stop_horizon < 2 or self.max_substeps < 1:
+            raise ValueError("NeuCFParams.stop_horizon must be >= 2 and max_substeps >= 1")

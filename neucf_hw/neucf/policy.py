@@ -1,0 +1,102 @@
+"""Direction-specific optimal policies, their blend, and the cached gains they share.
+
+Every neuron j owns the controller toward p_j = p + r_j [cos phi_j, sin phi_j]. Plant, horizon and
+cost are the same for all j and the goal is carried in the state, so (with the direction-averaged
+SDN moment, plant.direction_averaged_moment) one gain matrix serves all 181 controllers:
+
+    u_j = -L (x with goal p_j) = -L_body x_body - L_goal p_j
+
+Receding horizon: the plan is re-made from the current state at every step, so only the first gain
+L_0 of the N-step solution is ever applied (a time-invariant law). It is solved once per parameter
+set and cached.
+"""
+from __future__ import annotations
+
+import dataclasses
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .lqg import LQGSolution, solve_lqg
+from .plant import ACT, FORCE, GOAL, N_STATE, VEL, PlantParams, lqg_problem
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ControllerGains:
+    """First-step gain and cost-to-go of one receding-horizon controller."""
+
+    L0: Array  # (2, 10)
+    Sx0: Array  # (10, 10) cost-to-go matrix on the state estimate at the plan start
+    solution: LQGSolution
+
+    @property
+    def L_body(self) -> Array:
+        return self.L0[:, :8]
+
+    @property
+    def L_goal(self) -> Array:
+        return self.L0[:, GOAL]
+
+
+@functools.lru_cache(maxsize=16)
+def reach_gains(plant: PlantParams) -> ControllerGains:
+    """SDN-LQG reach controller (terminal (p-T)^2 + v^2 + f^2 + g^2, effort r/N)."""
+    sol = solve_lqg(lqg_problem(plant))
+    return ControllerGains(L0=sol.L[0].copy(), Sx0=sol.Sx[0].copy(), solution=sol)
+
+
+@functools.lru_cache(maxsize=16)
+def stop_gains(plant: PlantParams, horizon: int, effort: float, nominal_speed: float) -> ControllerGains:
+    """Braking controller: same plant and solver, terminal cost on v, f, g only (position free),
+    so it brings the hand to rest wherever that happens: a zero-displacement goal."""
+    pp = dataclasses.replace(plant, horizon=horizon, effort=effort)
+    prob = lqg_problem(pp)
+    Q = np.zeros_like(prob.Q)
+    for sl in (VEL, FORCE, ACT):
+        Q[-1][sl, sl] = np.eye(2)
+    M0 = np.zeros((N_STATE, N_STATE))
+    M0[VEL, VEL] = np.eye(2) * nominal_speed**2 / 2.0
+    sol = solve_lqg(dataclasses.replace(prob, Q=Q, M0=M0))
+    return ControllerGains(L0=sol.L[0].copy(), Sx0=sol.Sx[0].copy(), solution=sol)
+
+
+def neuron_directions(size: int) -> Array:
+    """Preferred direction of each neuron, radians: 0 .. pi (neuron i = i degrees for 181)."""
+    return np.linspace(0.0, np.pi, size)
+
+
+def neuron_goals(position: Array, distances: Array, phis: Array) -> Array:
+    """(size, 2) goals p_j = p + r_j [cos phi_j, sin phi_j]."""
+    return position[None, :] + distances[:, None] * np.stack([np.cos(phis), np.sin(phis)], axis=1)
+
+
+def relative_desirability(activity: Array, threshold: float) -> Array:
+    """nu_j = f_j / sum_{k in A} f_k over the active set A = {f > threshold}; zero elsewhere."""
+    nu = np.where(activity > threshold, activity, 0.0)
+    total = nu.sum()
+    return nu / total if total > 0 else nu
+
+
+def blended_command(gains: ControllerGains, x: Array, goals: Array, nu: Array) -> Array:
+    """u = sum_j nu_j u_j over the active neurons (nu sums to 1 on them)."""
+    idx = np.flatnonzero(nu)
+    if idx.size == 0:
+        raise ValueError("blended_command needs at least one active neuron")
+    u_body = -gains.L_body @ x[:8]
+    U = u_body[None, :] - goals[idx] @ gains.L_goal.T  # (|A|, 2) per-neuron commands
+    return nu[idx] @ U
+
+
+def costs_to_go(gains: ControllerGains, x: Array, goals: Array) -> Array:
+    """x_j' Sx0 x_j for every neuron's goal: the expected cost of controller j from the current state."""
+    S = gains.Sx0
+    xb = x.copy()
+    xb[GOAL] = 0.0
+    a = xb @ S @ xb
+    b = 2.0 * goals @ (S[GOAL, :] @ xb)
+    c = np.einsum("ji,ik,jk->j", goals, S[GOAL, GOAL], goals)
+    return a + b + c
