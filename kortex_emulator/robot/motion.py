@@ -1,0 +1,575 @@
+"""Reference generators: every motion is planned with Ruckig.
+
+Two kinds of generator feed the joint controller one reference per physics step:
+
+* :class:`PlannedMotion`: precomputed arrays (q, qd, qdd) at every step, built at command time so
+  that every refusal (limits, workspace, speed) happens before the arm moves. Joint-space reaches
+  are Ruckig position trajectories in joint space; Cartesian reaches are Ruckig trajectories of the
+  path parameters (distance along the straight line, angle about the fixed rotation axis) followed
+  by IK at every step. Waypoint lists superpose per-segment rest-to-rest trajectories, each starting
+  ``overlap`` seconds before the previous ends (blending; no overlap = stop at each waypoint).
+* online generators (:class:`TwistGenerator`, :class:`JointVelocityGenerator`,
+  :class:`LowLevelGenerator`): a joint velocity per step, from Ruckig's online velocity (or
+  position) interface; the arm integrates it after its safety governor.
+
+Units inside this module: rad, rad/s, m, m/s, SI.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import numpy as np
+import pinocchio as pin
+from ruckig import (
+    ControlInterface,
+    InputParameter,
+    OutputParameter,
+    Result,
+    Ruckig,
+    Synchronization,
+    Trajectory,
+)
+
+from .kinematics import IKError, Kinematics
+
+__all__ = [
+    "MotionError",
+    "Limits",
+    "PlannedMotion",
+    "plan_joint_motion",
+    "plan_cartesian_line",
+    "plan_cartesian_waypoints",
+    "plan_angular_waypoints",
+    "TwistGenerator",
+    "JointVelocityGenerator",
+    "LowLevelGenerator",
+]
+
+
+class MotionError(Exception):
+    """A refused or failed motion; ``sub_code`` is a Kortex SubErrorCodes name."""
+
+    def __init__(self, sub_code: str, message: str) -> None:
+        super().__init__(f"{sub_code}: {message}")
+        self.sub_code = sub_code
+        self.message = message
+
+
+@dataclass(frozen=True)
+class Limits:
+    dt: float
+    q_lower: np.ndarray
+    q_upper: np.ndarray
+    qd_max: np.ndarray
+    qdd_max: np.ndarray
+    qddd_max: np.ndarray
+    lin_v: float  # tool linear speed limit, m/s
+    lin_a: float
+    lin_j: float
+    ang_v: float  # tool angular speed limit, rad/s
+    ang_a: float
+    ang_j: float
+
+
+class PlannedMotion:
+    """Precomputed reference: row k is the reference at (k + 1) dt after the start."""
+
+    def __init__(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, cartesian: bool) -> None:
+        self.q, self.qd, self.qdd = q, qd, qdd
+        self.cartesian = cartesian
+        self.k = 0
+        self.n = len(q)
+
+    @property
+    def duration(self) -> float:
+        return float(self.n)
+
+
+# -- helpers -------------------------------------------------------------------------------------
+
+def _ruckig_rest_to_rest(
+    start: Sequence[float], goal: Sequence[float], vmax, amax, jmax,
+    v0: Sequence[float] | None = None, a0: Sequence[float] | None = None,
+    min_duration: float | None = None, phase: bool = True,
+) -> Trajectory:
+    dofs = len(start)
+    inp = InputParameter(dofs)
+    inp.current_position = list(map(float, start))
+    inp.current_velocity = [0.0] * dofs if v0 is None else list(map(float, v0))
+    inp.current_acceleration = [0.0] * dofs if a0 is None else list(map(float, a0))
+    inp.target_position = list(map(float, goal))
+    inp.target_velocity = [0.0] * dofs
+    inp.target_acceleration = [0.0] * dofs
+    inp.max_velocity = list(map(float, vmax))
+    inp.max_acceleration = list(map(float, amax))
+    inp.max_jerk = list(map(float, jmax))
+    if phase:
+        inp.synchronization = Synchronization.Phase
+    if min_duration is not None:
+        inp.minimum_duration = float(min_duration)
+    traj = Trajectory(dofs)
+    res = Ruckig(dofs).calculate(inp, traj)
+    if res not in (Result.Working, Result.Finished):
+        raise MotionError("INVALID_PARAM", f"trajectory generation failed ({res})")
+    return traj
+
+
+def _sample(traj: Trajectory, dt: float, t0: float = 0.0, n: int | None = None):
+    """Position/velocity/acceleration at t = t0 + k dt (k = 1..n), held at the end."""
+    dur = traj.duration
+    if n is None:
+        n = max(1, math.ceil(dur / dt - 1e-9))
+    p = np.empty((n, traj.degrees_of_freedom))
+    v = np.zeros_like(p)
+    a = np.zeros_like(p)
+    for k in range(n):
+        t = t0 + (k + 1) * dt
+        if t >= dur:
+            p[k:] = traj.at_time(dur)[0]
+            break
+        if t <= 0.0:
+            p[k] = traj.at_time(0.0)[0]
+            continue
+        pk, vk, ak = traj.at_time(t)
+        p[k], v[k], a[k] = pk, vk, ak
+    return p, v, a
+
+
+def _finite_diff(q: np.ndarray, q0: np.ndarray, qd0: np.ndarray, dt: float):
+    """Backward differences, consistent with semi-implicit Euler: q_k = q_{k-1} + dt qd_k."""
+    qd = np.diff(q, axis=0, prepend=q0[None, :]) / dt
+    qdd = np.diff(qd, axis=0, prepend=qd0[None, :]) / dt
+    return qd, qdd
+
+
+def _track_path(kin: Kinematics, lim: Limits, q0: np.ndarray, poses: Callable[[int], pin.SE3], n: int) -> np.ndarray:
+    """IK at every sample, warm-started by linear extrapolation. Raises MotionError."""
+    out = np.empty((n, 6))
+    prev2, prev = q0.copy(), q0.copy()
+    for k in range(n):
+        guess = 2.0 * prev - prev2
+        q, res = kin.track(poses(k), guess)
+        if res > 1e-6:
+            q, res = kin.track(poses(k), prev, iters=20)
+        if res > 1e-5 or not np.all(np.isfinite(q)):
+            raise MotionError(
+                "CONTROL_OUTSIDE_WORKSPACE", f"straight-line path leaves the workspace at {100 * k / n:.0f}% of its length"
+            )
+        if np.any(q < lim.q_lower - 1e-9) or np.any(q > lim.q_upper + 1e-9):
+            bad = np.nonzero((q < lim.q_lower) | (q > lim.q_upper))[0].tolist()
+            raise MotionError(
+                "CONTROL_JOINT_POSITION_LIMIT", f"straight-line path needs joint(s) {bad} beyond their limits at {100 * k / n:.0f}%"
+            )
+        out[k] = q
+        prev2, prev = prev, q
+    return out
+
+
+def _max_tool_speed(kin: Kinematics, q: np.ndarray, qd: np.ndarray, stride: int = 1) -> float:
+    best = 0.0
+    for k in range(0, len(q), stride):
+        jac = kin.jacobian(q[k])
+        best = max(best, float(np.linalg.norm(jac[:3] @ qd[k])))
+    return best
+
+
+# -- joint space -----------------------------------------------------------------------------------
+
+def plan_joint_motion(
+    kin: Kinematics, lim: Limits, q0: np.ndarray, qd0: np.ndarray, qdd0: np.ndarray, q1: np.ndarray,
+    speed: np.ndarray, duration: float | None = None,
+) -> PlannedMotion:
+    """Ruckig joint-space reach, time-scaled so the tool speed stays within ``lim.lin_v``."""
+    q1 = np.asarray(q1, dtype=float)
+    if np.any(q1 < lim.q_lower - 1e-9) or np.any(q1 > lim.q_upper + 1e-9):
+        bad = np.nonzero((q1 < lim.q_lower - 1e-9) | (q1 > lim.q_upper + 1e-9))[0].tolist()
+        raise MotionError("CONTROL_JOINT_POSITION_LIMIT", f"target joint(s) {bad} outside the joint limits")
+    scale = 1.0
+    a0 = np.clip(qdd0, -lim.qdd_max, lim.qdd_max)
+    for _ in range(4):
+        traj = _ruckig_rest_to_rest(
+            q0, q1, np.maximum(speed * scale, 1e-6), lim.qdd_max * scale**2, lim.qddd_max * scale**3,
+            v0=qd0, a0=a0, min_duration=duration,
+        )
+        if duration is not None and traj.duration > duration + lim.dt:
+            raise MotionError(
+                "CONTROL_LARGE_SPEED", f"duration {duration:.3f} s is too short for the joint limits (needs {traj.duration:.3f} s)"
+            )
+        q, qd, qdd = _sample(traj, lim.dt)
+        vmax = _max_tool_speed(kin, q, qd, stride=5)
+        if vmax <= 0.98 * lim.lin_v:
+            return PlannedMotion(q, qd, qdd, cartesian=False)
+        if duration is not None:
+            raise MotionError(
+                "CONTROL_LARGE_SPEED", f"duration {duration:.3f} s would move the tool at {vmax:.3f} m/s > {lim.lin_v} m/s"
+            )
+        scale *= 0.97 * lim.lin_v / vmax
+    raise MotionError("CONTROL_LARGE_SPEED", "could not keep the tool speed within its limit")
+
+
+# -- Cartesian ---------------------------------------------------------------------------------------
+
+@dataclass
+class _Segment:
+    p0: np.ndarray
+    r0: np.ndarray
+    u: np.ndarray  # unit translation direction (base)
+    axis: np.ndarray  # unit rotation axis in the frame of r0
+    traj: Trajectory
+    start: float = 0.0
+
+
+def _line_segment(
+    t0: pin.SE3, t1: pin.SE3, v_lin: float, v_ang: float, lim: Limits, scale: float,
+    v0: tuple[float, float] = (0.0, 0.0), duration: float | None = None,
+) -> _Segment:
+    d = t1.translation - t0.translation
+    length = float(np.linalg.norm(d))
+    rv = pin.log3(t0.rotation.T @ t1.rotation)
+    angle = float(np.linalg.norm(rv))
+    u = d / length if length > 1e-12 else np.zeros(3)
+    axis = rv / angle if angle > 1e-12 else np.zeros(3)
+    traj = _ruckig_rest_to_rest(
+        [0.0, 0.0], [length, angle],
+        [max(v_lin * scale, 1e-6), max(v_ang * scale, 1e-6)],
+        [lim.lin_a * scale**2, lim.ang_a * scale**2], [lim.lin_j * scale**3, lim.ang_j * scale**3],
+        v0=v0, min_duration=duration, phase=False,
+    )
+    return _Segment(t0.translation.copy(), t0.rotation.copy(), u, axis, traj)
+
+
+def _segments_pose_fn(segs: list[_Segment], dt: float) -> tuple[Callable[[int], pin.SE3], int]:
+    end = max(s.start + s.traj.duration for s in segs)
+    n = max(1, math.ceil(end / dt - 1e-9))
+    p_start, r_start = segs[0].p0, segs[0].r0
+
+    def pose(k: int) -> pin.SE3:
+        t = min((k + 1) * dt, end)
+        p = p_start.copy()
+        rot = r_start.copy()
+        for s in segs:
+            tau = t - s.start
+            if tau <= 0.0:
+                break
+            dist, ang = s.traj.at_time(min(tau, s.traj.duration))[0]
+            p += dist * s.u
+            if ang != 0.0:
+                rot = rot @ pin.exp3(ang * s.axis)
+        return pin.SE3(rot, p)
+
+    return pose, n
+
+
+def plan_cartesian_line(
+    kin: Kinematics, lim: Limits, q0: np.ndarray, qd0: np.ndarray, target: pin.SE3,
+    v_lin: float, v_ang: float, duration: float | None = None,
+) -> PlannedMotion:
+    """Straight tool path to ``target``; the tool moves at most ``v_lin`` m/s and ``v_ang`` rad/s."""
+    try:
+        kin.ik(target, guess=q0)
+    except IKError as err:
+        raise MotionError(err.sub_code, err.message) from err
+    start = kin.tool_se3(q0)
+    tw = kin.jacobian(q0) @ qd0
+    d = target.translation - start.translation
+    length = float(np.linalg.norm(d))
+    rv = pin.log3(start.rotation.T @ target.rotation)
+    angle = float(np.linalg.norm(rv))
+    sd0 = float(tw[:3] @ d / length) if length > 1e-12 else 0.0
+    pd0 = float((start.rotation.T @ tw[3:]) @ rv / angle) if angle > 1e-12 else 0.0
+    scale = 1.0
+    for _ in range(4):
+        seg = _line_segment(start, target, v_lin, v_ang, lim, scale, (sd0, pd0), duration)
+        if duration is not None and seg.traj.duration > duration + lim.dt:
+            raise MotionError(
+                "CONTROL_LARGE_SPEED", f"duration {duration:.3f} s is too short (needs {seg.traj.duration:.3f} s at the speed limits)"
+            )
+        pose, n = _segments_pose_fn([seg], lim.dt)
+        q = _track_path(kin, lim, q0, pose, n)
+        qd, qdd = _finite_diff(q, q0, qd0, lim.dt)
+        ratio = float(np.max(np.abs(qd) / lim.qd_max))
+        if ratio <= 1.0:
+            return PlannedMotion(q, qd, qdd, cartesian=True)
+        if duration is not None:
+            raise MotionError("CONTROL_LARGE_SPEED", f"duration {duration:.3f} s needs joint speeds {ratio:.2f}x the limit")
+        scale *= 0.95 / ratio
+    raise MotionError("CONTROL_OUTSIDE_WORKSPACE", "path passes too close to a singularity")
+
+
+@dataclass
+class CartesianWaypoint:
+    pose: Sequence[float]  # x, y, z m, theta deg
+    blending_radius: float = 0.0  # m
+    max_linear_speed: float | None = None  # m/s
+    max_angular_speed: float | None = None  # deg/s
+
+
+@dataclass
+class AngularWaypoint:
+    angles_deg: Sequence[float]
+    duration_s: float | None = None
+
+
+def _overlaps_ok(check: Callable[[list[float]], bool], base: list[float]) -> list[float]:
+    ov = list(base)
+    for _ in range(5):
+        if check(ov):
+            return ov
+        ov = [o * 0.5 for o in ov]
+    return [0.0] * len(base)
+
+
+def plan_cartesian_waypoints(
+    kin: Kinematics, lim: Limits, q0: np.ndarray, targets: list[pin.SE3], speeds: list[tuple[float, float]],
+    blend_radii: list[float],
+) -> PlannedMotion:
+    """Straight segments through the targets; a waypoint's blending radius rounds the corner."""
+    poses = [kin.tool_se3(q0)] + targets
+    segs = [_line_segment(poses[i], poses[i + 1], *speeds[i], lim, 1.0) for i in range(len(targets))]
+    base = []
+    for i in range(len(segs) - 1):
+        v = max(speeds[i][0], 1e-6)
+        base.append(min(blend_radii[i] / v, segs[i].traj.duration / 2, segs[i + 1].traj.duration / 2))
+
+    def place(ov: list[float]) -> None:
+        t = 0.0
+        for i, s in enumerate(segs):
+            s.start = t
+            t += s.traj.duration - (ov[i] if i < len(ov) else 0.0)
+
+    def check(ov: list[float]) -> bool:
+        place(ov)
+        pose, n = _segments_pose_fn(segs, lim.dt)
+        pts = np.array([pose(k).translation for k in range(0, n, 5)])
+        if len(pts) < 2:
+            return True
+        return float(np.max(np.linalg.norm(np.diff(pts, axis=0), axis=1))) / (5 * lim.dt) <= 0.99 * lim.lin_v
+
+    ov = _overlaps_ok(check, base)
+    place(ov)
+    pose, n = _segments_pose_fn(segs, lim.dt)
+    q = _track_path(kin, lim, q0, pose, n)
+    qd, qdd = _finite_diff(q, q0, np.zeros(6), lim.dt)
+    ratio = float(np.max(np.abs(qd) / lim.qd_max))
+    if ratio > 1.0:
+        raise MotionError("CONTROL_LARGE_SPEED", f"waypoint path needs joint speeds {ratio:.2f}x the limit; lower the speeds")
+    return PlannedMotion(q, qd, qdd, cartesian=True)
+
+
+def plan_angular_waypoints(
+    kin: Kinematics, lim: Limits, q0: np.ndarray, targets: list[np.ndarray], durations: list[float | None],
+    speed: np.ndarray, blend: bool,
+) -> PlannedMotion:
+    """Joint-space segments through the targets; with ``blend`` consecutive segments overlap."""
+    starts = [q0] + targets[:-1]
+    trajs = [
+        _ruckig_rest_to_rest(starts[i], targets[i], speed, lim.qdd_max, lim.qddd_max, min_duration=durations[i])
+        for i in range(len(targets))
+    ]
+    for i, tr in enumerate(trajs):
+        if durations[i] is not None and tr.duration > durations[i] + lim.dt:
+            raise MotionError("CONTROL_LARGE_SPEED", f"waypoint {i}: duration {durations[i]} s too short")
+    base = [min(trajs[i].duration, trajs[i + 1].duration) / 4 if blend else 0.0 for i in range(len(trajs) - 1)]
+
+    def build(ov: list[float]):
+        t, st = 0.0, []
+        for i, tr in enumerate(trajs):
+            st.append(t)
+            t += tr.duration - (ov[i] if i < len(ov) else 0.0)
+        n = max(1, math.ceil(max(s + tr.duration for s, tr in zip(st, trajs)) / lim.dt - 1e-9))
+        q = np.tile(q0, (n, 1))
+        qd = np.zeros((n, 6))
+        qdd = np.zeros((n, 6))
+        for i, (s, tr) in enumerate(zip(st, trajs)):
+            p, v, a = _sample(tr, lim.dt, t0=-s, n=n)
+            q += p - starts[i]
+            qd += v
+            qdd += a
+        return q, qd, qdd
+
+    def check(ov: list[float]) -> bool:
+        q, qd, _ = build(ov)
+        return bool(np.all(np.abs(qd) <= lim.qd_max)) and _max_tool_speed(kin, q, qd, 5) <= 0.98 * lim.lin_v
+
+    ov = _overlaps_ok(check, base)
+    q, qd, qdd = build(ov)
+    vt = _max_tool_speed(kin, q, qd, 5)
+    if vt > 0.98 * lim.lin_v:
+        raise MotionError("CONTROL_LARGE_SPEED", f"angular waypoints move the tool at {vt:.3f} m/s; lower the speed")
+    return PlannedMotion(q, qd, qdd, cartesian=False)
+
+
+# -- online generators -------------------------------------------------------------------------
+
+class TwistGenerator:
+    """Cartesian velocity reference (base frame) via Ruckig's velocity interface + CLIK.
+
+    The tool's reference pose is integrated from the Ruckig velocity; the joint velocity is
+    ``J^-1 (v + k e)`` with ``e`` the pose error of the joint reference, so the tool does not drift.
+    """
+
+    cartesian = True
+    GAIN = 20.0  # 1/s, pose error feedback
+    EPS = 0.004  # singular value below which the inverse is damped
+    LAMBDA_MAX = 0.02
+
+    def __init__(self, kin: Kinematics, lim: Limits, q: np.ndarray, qd: np.ndarray) -> None:
+        self.kin, self.lim = kin, lim
+        ref = kin.tool_se3(q)
+        self.p = ref.translation.copy()
+        self.r = ref.rotation.copy()
+        tw = kin.jacobian(q) @ qd
+        self.otg = Ruckig(6, lim.dt)
+        self.inp = InputParameter(6)
+        self.out = OutputParameter(6)
+        self.inp.control_interface = ControlInterface.Velocity
+        self.inp.current_position = [0.0] * 6
+        self.inp.current_velocity = tw.tolist()
+        self.inp.current_acceleration = [0.0] * 6
+        self.inp.max_velocity = [1e3] * 6
+        self.target = np.full(6, np.nan)
+        self.finished = False
+        self.v = tw.copy()
+        self.error = np.zeros(6)
+        self.set_target(np.zeros(6))
+
+    def set_target(self, twist: np.ndarray) -> None:
+        """``twist``: (6,) linear m/s, angular rad/s, base frame, already within the limits."""
+        if np.array_equal(twist, self.target):
+            return
+        self.target = np.array(twist, dtype=float)
+        cur = np.array(self.inp.current_velocity)
+        dv = self.target - cur
+        lim = self.lim
+        amax = np.empty(6)
+        jmax = np.empty(6)
+        for sl, a, j in ((slice(0, 3), lim.lin_a, lim.lin_j), (slice(3, 6), lim.ang_a, lim.ang_j)):
+            n = np.linalg.norm(dv[sl])
+            frac = np.abs(dv[sl]) / n if n > 1e-12 else np.ones(3)
+            amax[sl] = np.maximum(a * frac, 1e-3 * a)
+            jmax[sl] = np.maximum(j * frac, 1e-3 * j)
+        self.inp.current_acceleration = [0.0] * 6
+        self.inp.max_acceleration = amax.tolist()
+        self.inp.max_jerk = jmax.tolist()
+        self.inp.target_velocity = self.target.tolist()
+        self.inp.target_acceleration = [0.0] * 6
+        self.finished = False
+
+    def qd_next(self, q: np.ndarray) -> np.ndarray:
+        """Joint velocity for the next step; the arm then calls :meth:`commit` with its scale."""
+        res = self.otg.update(self.inp, self.out)
+        self.out.pass_to_input(self.inp)
+        v = np.array(self.out.new_velocity)
+        self.v = v
+        if res == Result.Finished:
+            self.finished = True
+        kin = self.kin
+        jac = kin.jacobian(q)  # also updates the frame placement
+        cur = kin.data.oMf[kin.tool_id]
+        e = self.error
+        e[:3] = self.p - cur.translation
+        e[3:] = pin.log3(self.r @ cur.rotation.T)
+        rhs = v + self.GAIN * e
+        # Damped least squares, damping only near singularities (sigma_min < EPS).
+        sv = np.linalg.svd(jac, compute_uv=False)
+        smin = sv[-1]
+        if smin >= self.EPS:
+            return np.linalg.solve(jac, rhs)
+        lam2 = (1.0 - (smin / self.EPS) ** 2) * self.LAMBDA_MAX**2
+        return jac.T @ np.linalg.solve(jac @ jac.T + lam2 * np.eye(6), rhs)
+
+    def commit(self, scale: float) -> None:
+        """Advance the Cartesian reference by the fraction of the step the governor allowed."""
+        dt = self.lim.dt * scale
+        v = self.v
+        self.p += v[:3] * dt
+        if v[3] or v[4] or v[5]:
+            self.r = pin.exp3(v[3:] * dt) @ self.r
+
+    @property
+    def at_rest(self) -> bool:
+        return self.finished and not np.any(self.target)
+
+
+class JointVelocityGenerator:
+    """Joint velocity reference via Ruckig's velocity interface (phase-synchronised)."""
+
+    cartesian = False
+
+    def __init__(self, lim: Limits, qd: np.ndarray, qdd: np.ndarray, accel_scale: float = 1.0) -> None:
+        self.lim = lim
+        self.otg = Ruckig(6, lim.dt)
+        self.inp = InputParameter(6)
+        self.out = OutputParameter(6)
+        self.inp.control_interface = ControlInterface.Velocity
+        self.inp.synchronization = Synchronization.Phase
+        self.inp.current_position = [0.0] * 6
+        self.inp.current_velocity = np.asarray(qd, dtype=float).tolist()
+        self.inp.current_acceleration = np.clip(qdd, -lim.qdd_max, lim.qdd_max).tolist()
+        self.inp.max_velocity = lim.qd_max.tolist()
+        self.inp.max_acceleration = (lim.qdd_max * accel_scale).tolist()
+        self.inp.max_jerk = (lim.qddd_max * accel_scale).tolist()
+        self.target = np.full(6, np.nan)
+        self.finished = False
+        self.set_target(np.zeros(6))
+
+    def set_target(self, qd: np.ndarray) -> None:
+        if np.array_equal(qd, self.target):
+            return
+        self.target = np.array(qd, dtype=float)
+        self.inp.target_velocity = self.target.tolist()
+        self.inp.target_acceleration = [0.0] * 6
+        self.finished = False
+
+    def qd_next(self, q: np.ndarray) -> np.ndarray:
+        res = self.otg.update(self.inp, self.out)
+        self.out.pass_to_input(self.inp)
+        if res == Result.Finished:
+            self.finished = True
+        return np.array(self.out.new_velocity)
+
+    @property
+    def at_rest(self) -> bool:
+        return self.finished and not np.any(self.target)
+
+
+class LowLevelGenerator:
+    """Follows streamed joint position commands within the joint speed/acceleration/jerk limits."""
+
+    cartesian = False
+    at_rest = False
+
+    def __init__(self, lim: Limits, q: np.ndarray, qd: np.ndarray) -> None:
+        self.lim = lim
+        self.otg = Ruckig(6, lim.dt)
+        self.inp = InputParameter(6)
+        self.out = OutputParameter(6)
+        self.inp.current_position = np.asarray(q, dtype=float).tolist()
+        self.inp.current_velocity = np.asarray(qd, dtype=float).tolist()
+        self.inp.current_acceleration = [0.0] * 6
+        self.inp.target_position = self.inp.current_position
+        self.inp.target_velocity = [0.0] * 6
+        self.inp.max_velocity = lim.qd_max.tolist()
+        self.inp.max_acceleration = lim.qdd_max.tolist()
+        self.inp.max_jerk = lim.qddd_max.tolist()
+        self._last: np.ndarray | None = None
+        self._last_time = 0.0
+
+    def command(self, q: np.ndarray, now: float) -> None:
+        q = np.clip(np.asarray(q, dtype=float), self.lim.q_lower, self.lim.q_upper)
+        vel = np.zeros(6)
+        if self._last is not None and now - self._last_time > 1e-9:
+            vel = np.clip((q - self._last) / (now - self._last_time), -0.9 * self.lim.qd_max, 0.9 * self.lim.qd_max)
+            at_limit = (q <= self.lim.q_lower) | (q >= self.lim.q_upper)
+            vel[at_limit] = 0.0
+        self._last, self._last_time = q, now
+        self.inp.target_position = q.tolist()
+        self.inp.target_velocity = vel.tolist()
+
+    def qd_next(self, q: np.ndarray) -> np.ndarray:
+        self.otg.update(self.inp, self.out)
+        self.out.pass_to_input(self.inp)
+        return np.array(self.out.new_velocity)
