@@ -196,8 +196,8 @@ class BeaconStreamClient:
     def frames(self, annotated: bool = False, max_frames: int = 0, jpeg_quality: int = 0) -> Iterator[BeaconFrameData]:
         req = pb.StreamRequest(annotated_frames=annotated, max_frames=max_frames, jpeg_quality=jpeg_quality)
         try:
-            grpc.channel_ready_future(self._channel).result(timeout=self.timeout_s)
-        except grpc.FutureTimeoutError:
+            self._stub.GetStatus(pb.Empty(), timeout=self.timeout_s, wait_for_ready=True)
+        except grpc.RpcError:
             raise CameraError(f"camera service at {self.address} not reachable within {self.timeout_s} s") from None
         stream = self._stub.StreamBeacons(req)
         try:
