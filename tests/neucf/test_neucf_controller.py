@@ -1,0 +1,160 @@
+"""Closed-loop NeuCF scenarios with a simulated velocity-tracking arm (25 ms control period)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from neucf_sim import CONTROL_DT, dist, run, speeds, stop_beacon, straightness_r2, target
+
+from neucf_hw.beacons import BeaconKind, BeaconState, Visibility
+from neucf_hw.neucf import EndEffectorState, NeuCFController, NeuCFParams, Phase
+
+START = (26.0, 4.0)
+LEFT, RIGHT = (14.0, 33.0), (38.0, 33.0)
+
+
+def test_single_target_reach() -> None:
+    tr = run(lambda t: [target(1, 27.0, 35.0)] if t >= 0.5 else [], duration=8.0)
+    err = dist(tr.pos[-1], (27.0, 35.0))
+    r2 = straightness_r2(tr.pos)
+    peak = speeds(tr.cmd).max()
+    print(f"single: end error {err:.3f} cm, r2 {r2:.6f}, peak {peak:.2f} cm/s")
+    assert err < 1.0
+    assert r2 > 0.99
+    assert 12.0 <= peak <= 20.0 and speeds(tr.vel).max() <= 25.0
+    assert tr.phase[-1] is Phase.REACHED and tr.target_id[-1] == 1
+    onset = tr.ctrl.history.event_times("movement_onset")[0]
+    assert 0.5 < onset < 1.5  # decision takes time, movement starts after target onset
+    arrive = tr.t[np.argmax([dist(p, (27.0, 35.0)) < 1.0 for p in tr.pos])]
+    assert 2.0 < arrive - onset < 6.0  # a few seconds for ~31 cm
+    # bell-shaped: one speed peak, rising then falling (small tail of the settling ignored)
+    sp = speeds(tr.cmd)
+    k = int(np.argmax(sp))
+    assert np.all(np.diff(sp[: k + 1]) >= -1e-6)
+    main = sp[k:][sp[k:] > 0.1 * sp[k]]
+    assert np.all(np.diff(main) <= 1e-6)
+
+
+def test_long_reach_respects_speed_limit() -> None:
+    tr = run(lambda t: [target(1, 50.0, 45.0)], duration=10.0)
+    assert speeds(tr.cmd).max() <= 25.0 + 1e-9
+    assert dist(tr.pos[-1], (50.0, 45.0)) < 1.0
+
+
+def test_two_targets_picks_one_not_the_mean() -> None:
+    tr = run(lambda t: [target(1, *LEFT), target(2, *RIGHT)], duration=10.0, seed=4)
+    chosen = {1: LEFT, 2: RIGHT}[tr.target_id[-1]]
+    err = dist(tr.pos[-1], chosen)
+    print(f"two targets: chose {tr.target_id[-1]}, end error {err:.3f} cm")
+    assert err < 1.0
+    assert dist(tr.pos[-1], (26.0, 33.0)) > 10.0
+
+
+def test_prefers_higher_expected_outcome() -> None:
+    wins = 0
+    n = 20
+    for seed in range(n):
+        tr = run(lambda t: [target(1, *LEFT), target(2, *RIGHT)], duration=9.0, seed=seed,
+                 outcomes={1: 0.5, 2: 1.0})
+        assert tr.target_id[-1] in (1, 2)
+        wins += tr.target_id[-1] == 2
+    print(f"preference for the better target: {wins}/{n} = {wins / n:.0%}")
+    assert wins / n >= 0.7
+
+
+def test_stop_halts_smoothly() -> None:
+    t_stop = 2.0
+    tr = run(lambda t: [target(1, 27.0, 35.0)] + ([stop_beacon()] if t >= t_stop else []), duration=7.0)
+    i = int(round(t_stop / CONTROL_DT))
+    travel = np.array([27.0, 35.0]) - np.array(START)
+    travel /= np.linalg.norm(travel)
+    d_stop = dist(tr.pos[-1], tr.pos[i])
+    along = tr.vel @ travel
+    print(f"stop: speed at cue {speeds(tr.vel)[i]:.2f} cm/s, distance after cue {d_stop:.2f} cm, "
+          f"min along-travel velocity {along[i:].min():.4f} cm/s")
+    assert speeds(tr.vel)[i] > 10.0  # really mid-reach
+    assert d_stop < 10.0
+    assert dist(tr.pos[-1], (27.0, 35.0)) > 5.0  # did not continue to the target
+    assert speeds(tr.cmd).max() <= 25.0
+    assert along[i:].min() > -0.05  # no reversal
+    sp = speeds(tr.vel)[i:]
+    k = int(np.argmax(sp))
+    assert np.all(np.diff(sp[k:]) <= 0.02)  # monotone deceleration: no oscillation
+    assert tr.phase[-1] is Phase.STOPPED and sp[-1] < 0.2
+    assert "stop_cue" in [n for _, n in tr.ctrl.history.events]
+
+
+def test_stop_release_resumes_reach() -> None:
+    tr = run(lambda t: [target(1, 27.0, 35.0)] + ([stop_beacon()] if 2.0 <= t < 4.0 else []), duration=11.0)
+    assert Phase.STOPPED in tr.phase
+    assert dist(tr.pos[-1], (27.0, 35.0)) < 1.0
+
+
+def test_switch_1_target_replaced() -> None:
+    new = (10.0, 30.0)
+    tr = run(lambda t: ([target(1, 27.0, 35.0)] if t < 2.0 else []) + ([target(2, *new)] if t >= 3.0 else []),
+             duration=12.0)
+    err = dist(tr.pos[-1], new)
+    print(f"switch_1: end error {err:.3f} cm")
+    assert err < 1.0 and tr.target_id[-1] == 2
+    assert len(tr.ctrl.history.event_times("switch_cue")) == 2
+    assert speeds(tr.cmd).max() <= 25.0
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_switch_2_selected_removed(seed: int) -> None:
+    probe = run(lambda t: [target(1, *LEFT), target(2, *RIGHT)], duration=4.0, seed=seed)
+    chosen = probe.target_id[-1]
+    other_id, other = (2, RIGHT) if chosen == 1 else (1, LEFT)
+    onset = probe.ctrl.history.event_times("movement_onset")[0]
+    t_cut = onset + 1.0
+
+    def scene(t: float) -> list[BeaconState]:
+        beacons = [target(other_id, *other)]
+        if t < t_cut:
+            beacons.append(target(chosen, *(LEFT if chosen == 1 else RIGHT)))
+        return beacons
+
+    tr = run(scene, duration=t_cut + 9.0, seed=seed)
+    assert tr.target_id[int(t_cut / CONTROL_DT) - 1] == chosen  # same trajectory up to the cut
+    err = dist(tr.pos[-1], other)
+    print(f"switch_2 seed {seed}: end error {err:.3f} cm")
+    assert err < 1.0 and tr.target_id[-1] == other_id
+
+
+def test_deterministic_for_seed_and_activity_recorded() -> None:
+    scene = lambda t: [target(1, *LEFT), target(2, *RIGHT)]  # noqa: E731
+    a = run(scene, duration=3.0, seed=7)
+    b = run(scene, duration=3.0, seed=7)
+    np.testing.assert_array_equal(a.cmd, b.cmd)
+    np.testing.assert_array_equal(a.ctrl.history.activity_matrix(), b.ctrl.history.activity_matrix())
+    h = a.ctrl.history
+    act = h.activity_matrix()
+    assert act.shape == (181, len(a.t)) and len(h) == len(a.t)
+    assert act.max() > 0.9
+    assert h.event_times("target_onset") == [0.0]
+    # reset replays the same trial
+    a.ctrl.reset()
+    assert len(a.ctrl.history) == 0
+
+
+def test_interface_and_validation() -> None:
+    ctrl = NeuCFController(NeuCFParams(), seed=1)
+    ee = EndEffectorState(position_cm=START)
+    out = ctrl.step([], ee, 0.0)
+    assert out.phase is Phase.WAITING and out.velocity_cm_s == (0.0, 0.0)
+    assert out.activity.shape == (181,) and out.desirability.shape == (181,)
+    assert out.target_id is None and out.target_cm is None
+    # a stop beacon is never a target; a disappeared target is ignored
+    gone = BeaconState(id=5, kind=BeaconKind.TARGET, visibility=Visibility.DISAPPEARED, pixel=(0, 0),
+                       table_cm=(27.0, 35.0), last_seen=0.0)
+    for i in range(1, 40):
+        out = ctrl.step([stop_beacon(), gone], ee, i * CONTROL_DT)
+    assert out.target_id is None and out.phase in (Phase.STOPPED, Phase.STOPPING)
+    with pytest.raises(ValueError, match="backwards"):
+        ctrl.step([], ee, 0.0)
+    with pytest.raises(ValueError, match="finite"):
+        EndEffectorState(position_cm=(float("nan"), 0.0))
+    with pytest.raises(ValueError, match="threshold"):
+        NeuCFController(NeuCFParams(active_threshold=0.95))
+    with pytest.raises(ValueError, match="outcome"):
+        ctrl.set_expected_outcome(1, -1.0)
