@@ -39,6 +39,15 @@ class StreamProblem:
     skipped: int = 0
 
 
+def _bad_prefix_skip(buf: bytearray) -> int:
+    """Bytes to drop after a rejected prefix: stop where a real magic may begin inside it
+    (garbage ending in MAGIC[:-1] completes a false magic with the real magic's first byte)."""
+    for k in range(1, PREFIX_LENGTH):
+        if MAGIC.startswith(bytes(buf[k:k + len(MAGIC)])):
+            return k
+    return PREFIX_LENGTH
+
+
 @dataclass
 class TcpFrameReader:
     max_length: int = MAX_FRAME_LENGTH
@@ -72,16 +81,18 @@ class TcpFrameReader:
                 return frames
             (length,) = _LENGTH.unpack_from(buf, len(MAGIC))
             if length > self.max_length:
+                skip = _bad_prefix_skip(buf)
                 self._problem(
                     "oversize",
                     f"announced frame length {length} exceeds the {self.max_length}-byte limit",
-                    PREFIX_LENGTH,
+                    skip,
                 )
-                del buf[:PREFIX_LENGTH]
+                del buf[:skip]
                 continue
             if length == 0:
-                self._problem("empty", "frame of length 0", PREFIX_LENGTH)
-                del buf[:PREFIX_LENGTH]
+                skip = _bad_prefix_skip(buf)
+                self._problem("empty", "frame of length 0", skip)
+                del buf[:skip]
                 continue
             end = PREFIX_LENGTH + length
             if len(buf) < end:
