@@ -121,7 +121,7 @@ class NeuCFController:
             velocity_cm_s=self._last_velocity,
             reference_cm=(float(pos[0]), float(pos[1])),
             phase=self.phase,
-            activity=self.fields.reach.output,
+            activity=self.fields.reach.output.copy(),
             desirability=self._nu.copy(),
             target_id=self._target_id,
             target_cm=self._target_cm,

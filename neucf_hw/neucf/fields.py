@@ -94,6 +94,8 @@ class DynamicField:
         self.name = name
         self.params = params
         self.rng = rng
+        # a kernel without local terms is pure global inhibition: W f = -g_inh sum(f), O(n)
+        self._global_only = params.c_exc == 0 and params.c_inh == 0
         self.W = circulant(params.kernel())
         self.G = circulant(params.noise * gauss_norm(params.size, params.sigma_noise))
         self.u = np.zeros(params.size)
@@ -102,14 +104,18 @@ class DynamicField:
     def reset(self) -> None:
         p = self.params
         self.u = np.full(p.size, p.h if p.u0 is None else p.u0, dtype=float)
+        self._f = sigmoid(self.u, p.beta)
 
     @property
     def output(self) -> Array:
-        return sigmoid(self.u, self.params.beta)
+        """f(u) of the current activation (read-only view; copy before keeping it)."""
+        return self._f
 
     def step(self, stimulus: Array) -> None:
         p = self.params
-        f = sigmoid(self.u, p.beta)
-        du = (-self.u + p.h + stimulus + self.W @ f) / p.tau
+        f = self._f
+        interaction = -p.g_inh * f.sum() if self._global_only else self.W @ f
+        du = (-self.u + p.h + stimulus + interaction) / p.tau
         noise = self.G @ self.rng.standard_normal(p.size) if p.noise > 0 else 0.0
         self.u = self.u + du + noise
+        self._f = sigmoid(self.u, p.beta)
