@@ -22,6 +22,7 @@ from neucf_hw.kortex.server import Connection, ServiceTable
 from neucf_hw.pb import Base_pb2, Common_pb2, Errors_pb2, ProductConfiguration_pb2
 
 from ..core import ACTION_TOPIC, ARM_STATE_TOPIC, SERVOING_TOPIC, EmulatorCore, motion_error
+from ..robot import AngularWaypoint, CartesianWaypoint
 
 log = logging.getLogger(__name__)
 
@@ -219,28 +220,31 @@ class BaseService:
                 cw = w.cartesian_waypoint
                 pose = pose_from(cw.pose)
                 check_finite(pose, f"waypoint {i} pose")
-                points.append(dict(pose=pose, max_linear_velocity=float(cw.maximum_linear_velocity) or None,
-                                   max_angular_velocity=float(cw.maximum_angular_velocity) or None,
-                                   blending_radius=float(cw.blending_radius),
-                                   reference_frame=int(cw.reference_frame)))
+                if cw.reference_frame not in (Common_pb2.CARTESIAN_REFERENCE_FRAME_UNSPECIFIED,
+                                              Common_pb2.CARTESIAN_REFERENCE_FRAME_BASE):
+                    raise invalid(f"waypoint {i}: only CARTESIAN_REFERENCE_FRAME_BASE is supported",
+                                  Errors_pb2.UNSUPPORTED_OPTION)
+                # 0 = unset = the arm's limit
+                points.append(CartesianWaypoint(pose=pose, blending_radius=float(cw.blending_radius),
+                                                max_linear_speed=float(cw.maximum_linear_velocity) or None,
+                                                max_angular_speed=float(cw.maximum_angular_velocity) or None))
             else:
                 aw = w.angular_waypoint
                 if len(aw.angles) != 6:
                     raise invalid(f"waypoint {i} has {len(aw.angles)} angles, expected 6",
                                   Errors_pb2.CONTROL_ACTUATOR_COUNT_MISMATCH)
                 check_finite(aw.angles, f"waypoint {i} angles")
-                points.append(dict(angles=signed180(np.array(aw.angles, dtype=float)),
-                                   max_velocities=list(aw.maximum_velocities) or None,
-                                   duration=float(aw.duration) or None))
+                if len(aw.maximum_velocities):
+                    raise invalid(f"waypoint {i}: maximum_velocities is not supported by the emulator",
+                                  Errors_pb2.UNSUPPORTED_OPTION)
+                points.append(AngularWaypoint(angles_deg=signed180(np.array(aw.angles, dtype=float)),
+                                              duration_s=float(aw.duration) or None))
         return kind, points
 
     def _waypoint_motion(self, wl: Base_pb2.WaypointList) -> Callable[[], int]:
         kind, points = self._waypoints(wl)
-        problems = self.arm.validate_waypoints(points, kind)
-        if problems:
-            index, sub, text = problems[0]
-            raise KortexError(f"waypoint {index}: {text}", Errors_pb2.ERROR_DEVICE, sub)
-        return lambda: self.arm.play_waypoints(points, kind)
+        # play_waypoints validates and raises MotionError, which start_motion maps to a Kortex error
+        return lambda: self.arm.play_waypoints(points, kind, use_optimal_blending=wl.use_optimal_blending)
 
     def _twist_motion(self, tc: Base_pb2.TwistCommand) -> Callable[[], int]:
         t = tc.twist
@@ -299,8 +303,7 @@ class BaseService:
         for index, sub, text in problems:
             e = report.trajectory_error_report.trajectory_error_elements.add()
             e.error_type = _trajectory_error_type(sub)
-            e.waypoint_index = index
-            e.index = index
+            e.waypoint_index = e.index = max(index, 0)  # the robot reports -1 for the whole list
             e.message = text
         return report
 
