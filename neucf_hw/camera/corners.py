@@ -2,7 +2,8 @@
 
 1. Coarse: on a downscaled, blurred grey image, Otsu's threshold separates the table from the floor
    (the table is assumed brighter than its surroundings; ``table_brighter=False`` for the opposite);
-   the largest contour's convex hull is reduced to a quadrilateral with approxPolyDP.
+   the largest contour's convex hull is simplified with approxPolyDP and its four longest sides are
+   intersected (so a corner hidden by a ball or the arm is still recovered).
 2. Fine: along each edge of that quadrilateral, 48 normal profiles are sampled at full resolution;
    the strongest intensity step in each gives a sub-pixel edge point; a line is fitted to them with
    outlier rejection (balls, shadows or the arm crossing an edge are rejected), and neighbouring
@@ -10,8 +11,8 @@
 
 Orientation rule: the table edge whose midpoint is lowest in the image is the bottom edge, and its
 right-hand end (larger u) is the bottom-right corner (W origin). This holds while the table is
-turned less than 45 degrees in the image; otherwise pass ``quarter_turns`` (each step moves the
-labels one corner counter-clockwise as seen in the image... i.e. to the next corner in the order).
+turned less than 45 degrees in the image; otherwise pass ``quarter_turns``: each step hands the
+bottom-right label to the next corner in the order (the one found as bottom-left), and so on.
 """
 from __future__ import annotations
 

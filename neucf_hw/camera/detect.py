@@ -2,7 +2,7 @@
 
 Pipeline (per frame):
 1. Crop the table's region of interest (the calibrated table grown by one ball diameter, so balls
-   on an edge are whole) and downscale it so a ball is ~16 px across.
+   on an edge are whole) and downscale it (bilinear) so a ball is ~16 px across.
 2. HSV masks per colour (OpenCV hue 0-179), optionally AND a difference mask against an
    empty-table reference frame; a 3x3 opening; connected components.
 3. Area filter. The paper drops regions "less than 15% of the image plane", which cannot be
@@ -139,7 +139,8 @@ class BeaconDetector:
         f = self.factor
         cw, ch = self.coarse_size
         crop = image[y0:y0 + ch * f, x0:x0 + cw * f]
-        return crop if f == 1 else cv2.resize(crop, (cw, ch), interpolation=cv2.INTER_AREA)
+        # bilinear, not area averaging: 10x cheaper, and accuracy comes from the full-resolution refinement
+        return crop if f == 1 else cv2.resize(crop, (cw, ch), interpolation=cv2.INTER_LINEAR)
 
     def detect(self, image: np.ndarray) -> list[Detection]:
         self._check(image)
@@ -158,10 +159,10 @@ class BeaconDetector:
             m = cv2.bitwise_and(rng.mask(hsv), fg)
             m = cv2.morphologyEx(m, cv2.MORPH_OPEN, kernel)
             n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
-            for i in range(1, n):
+            areas = stats[1:, cv2.CC_STAT_AREA] * (f * f)
+            # loose bounds: coarse areas are rough
+            for i in 1 + np.flatnonzero((areas >= lo_area * 0.6) & (areas <= hi_area * 1.5)):
                 bx, by, bw, bh, area = (int(v) for v in stats[i])
-                if not lo_area * 0.6 <= area * f * f <= hi_area * 1.5:  # loose: coarse areas are rough
-                    continue
                 # a ball stands on the table, so much of its image covers the table; floor clutter
                 # that merely reaches into the grown ROI lies outside the table polygon
                 blob = labels[by:by + bh, bx:bx + bw] == i

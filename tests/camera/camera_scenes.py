@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import numpy as np
-from kortex_emulator.scene.render import Ball, CameraModel, Renderer, RenderOptions
+from kortex_emulator.scene.render import Ball, CameraModel, RenderOptions
 
 HARD = RenderOptions(noise_sigma=6.0, shadows=True, clutter=True, gradient=0.3, seed=11)
 
