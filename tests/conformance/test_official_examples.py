@@ -1,0 +1,240 @@
+"""Conformance with Kinova's official Python client (kortex_api 2.6) and its unchanged examples.
+
+Skipped unless KORTEX_API_PATH names the folder that contains ``kortex_api/``. The client needs
+protobuf 3.20 and ``deprecated``, so it runs in a subprocess under KORTEX_API_PYTHON (default: a
+``kortex-venv`` beside KORTEX_API_PATH, else this interpreter, if the client imports there).
+KORTEX_EXAMPLES is Kinova's ``api_python/examples`` folder (default: ``kortex_examples`` or
+``api_python/examples`` beside KORTEX_API_PATH).
+
+Each test starts a fresh emulator in this process, in real time on free loopback ports; the
+examples hard-code TCP 10000, which ``kortex_bootstrap.py`` redirects. The motion examples take as
+long as their motions (about 80 s in all).
+"""
+from __future__ import annotations
+
+import json
+import logging
+import os
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Optional
+
+import numpy as np
+import pytest
+
+from kortex_emulator.emulator import Emulator, loopback_config
+from kortex_emulator.services.base_service import DEFAULT_ACTIONS, signed180
+
+HERE = Path(__file__).resolve().parent
+BOOTSTRAP = HERE / "kortex_bootstrap.py"
+SESSION_PROBE = HERE / "official_session_probe.py"
+
+pytestmark = pytest.mark.official_client
+
+# Errors.proto values (the official client reports plain ints)
+ERROR_PROTOCOL_SERVER = 1
+INVALID_PASSWORD = 15
+USER_NOT_FOUND = 16
+
+
+@dataclass(frozen=True)
+class Official:
+    api_path: Path
+    python: str
+    examples: Path
+
+    def env(self) -> dict[str, str]:
+        env = dict(os.environ)
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (str(self.api_path), env.get("PYTHONPATH", "")) if p)
+        env["PYTHONUNBUFFERED"] = "1"
+        return env
+
+
+def _client_imports(python: str, env: dict[str, str]) -> bool:
+    probe = "import kortex_api.RouterClient, kortex_api.autogen.client_stubs.BaseClientRpc, deprecated"
+    try:
+        return subprocess.run([python, "-c", probe], env=env, capture_output=True, timeout=60).returncode == 0
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+
+
+def locate_official() -> Official | str:
+    """The official client, its Python and the examples, or the reason they are not usable."""
+    api = os.environ.get("KORTEX_API_PATH")
+    if not api:
+        return "KORTEX_API_PATH is not set (folder containing kortex_api/)"
+    api_path = Path(api).resolve()
+    if not (api_path / "kortex_api").is_dir():
+        return f"KORTEX_API_PATH={api}: no kortex_api/ folder inside"
+    near = api_path.parent
+    examples_env = os.environ.get("KORTEX_EXAMPLES")
+    example_dirs = [Path(examples_env)] if examples_env else [
+        near / "kortex_examples", near / "api_python" / "examples", near / "examples"]
+    examples = next((d.resolve() for d in example_dirs if (d / "utilities.py").is_file()), None)
+    if examples is None:
+        return f"no Kortex examples folder (with utilities.py) among {[str(d) for d in example_dirs]}; set KORTEX_EXAMPLES"
+    python_env = os.environ.get("KORTEX_API_PYTHON")
+    pythons = [python_env] if python_env else [str(near / "kortex-venv" / "bin" / "python"), sys.executable]
+    for python in pythons:
+        candidate = Official(api_path, python, examples)
+        if Path(python).exists() and _client_imports(python, candidate.env()):
+            return candidate
+    return f"the official client does not import under {pythons}; set KORTEX_API_PYTHON (protobuf 3.20 + deprecated)"
+
+
+@pytest.fixture(scope="module")
+def official() -> Official:
+    found = locate_official()
+    if isinstance(found, str):
+        pytest.skip(found)
+    return found
+
+
+@pytest.fixture
+def emulator(caplog):
+    caplog.set_level(logging.INFO, logger="kortex_emulator.sessions")
+    emu = Emulator(loopback_config(lockstep=False, port=0, udp_port=0, scene_port=None)).start()
+    try:
+        yield emu
+    finally:
+        emu.stop()
+
+
+def run_official(official: Official, args: list[str], timeout_s: float) -> subprocess.CompletedProcess:
+    """Run a script under the official Python; on timeout kill it and fail with what it printed."""
+    proc = subprocess.Popen([official.python, *args], env=official.env(), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        out, err = proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, err = proc.communicate()
+        pytest.fail(f"{args[-1]} did not finish in {timeout_s:.0f} s\n--- stdout\n{out}\n--- stderr\n{err}")
+    return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
+
+
+# ------------------------------------------------------------- final-state checks (emulator side)
+def _settled(emu: Emulator, wait_s: float = 2.0) -> None:
+    """The arm is at rest (a Stop sent just before the client left may still be decelerating)."""
+    deadline = time.monotonic() + wait_s
+    while emu.core.arm.busy and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert not emu.core.arm.busy, "the arm is still moving after the example ended"
+
+
+def _joints(emu: Emulator) -> np.ndarray:
+    with emu.core.lock:
+        return signed180(emu.core.arm.joint_positions_deg())
+
+
+def _tool_pose(emu: Emulator) -> np.ndarray:
+    with emu.core.lock:
+        return np.asarray(emu.core.arm.tool_pose(), dtype=float)
+
+
+def _at_joints(target_deg) -> Callable[[Emulator], None]:
+    def check(emu: Emulator) -> None:
+        _settled(emu)
+        err = np.abs(signed180(_joints(emu) - np.asarray(target_deg, dtype=float)))
+        assert err.max() < 1.0, f"joints {np.round(_joints(emu), 2)} deg, expected {target_deg}"
+
+    return check
+
+
+def _at_position(xyz_m) -> Callable[[Emulator], None]:
+    def check(emu: Emulator) -> None:
+        _settled(emu)
+        pos = _tool_pose(emu)[:3]
+        assert np.linalg.norm(pos - np.asarray(xyz_m)) < 0.005, f"tool at {np.round(pos, 4)} m, expected {xyz_m}"
+
+    return check
+
+
+def _moved_away_from_home(emu: Emulator) -> None:
+    """03-twist_command: Home, then 5 s of 3 cm/s along tool y: the tool ends well away from Home."""
+    _settled(emu)
+    with emu.core.lock:
+        home_deg = next(angles for name, angles in DEFAULT_ACTIONS.values() if name == "Home")
+        home = np.asarray(emu.core.arm.forward_kinematics(signed180(np.asarray(home_deg, dtype=float))))
+    moved = float(np.linalg.norm(_tool_pose(emu)[:3] - home[:3]))
+    assert 0.08 < moved < 0.25, f"the twist moved the tool {moved:.3f} m from Home (expected about 0.15 m)"
+
+
+@dataclass(frozen=True)
+class Example:
+    path: str
+    timeout_s: float
+    expect: tuple[str, ...]  # lines the example prints only when each step worked
+    motion: bool = False  # uses the action-wait idiom: ACTION_ABORT would also "succeed"
+    final: Optional[Callable[[Emulator], None]] = field(default=None, compare=False)
+
+    @property
+    def id(self) -> str:
+        return self.path.split("/")[0].split("-")[0] + "/" + Path(self.path).stem
+
+
+EXAMPLES = [
+    Example("000-Getting_Started/01-api_creation.py", 30, ("Session created", "device_type: BASE",
+                                                          "active_state: ARMSTATE_SERVOING_READY")),
+    Example("000-Getting_Started/03-api_mechanism.py", 30, ("Action name: Home", "Action type: REACH_JOINT_ANGLES")),
+    Example("000-Getting_Started/04-error_management.py", 30, ("Caught expected error",)),
+    Example("100-Overview/01-devices_routing.py", 30, ("-- BASE: id = 1 --", "SMALL_ACTUATOR", "macAddress: ")),
+    Example("111-kinematics/01-compute-kinematics.py", 30, ("Pose calculated", "Computing Inverse Kinematics")),
+    Example("102-Movement_high_level/01-move_angular_and_cartesian.py", 60,
+            ("Safe position reached", "Cartesian movement completed", "Angular movement completed"), True,
+            _at_joints([0.0] * 6)),
+    Example("102-Movement_high_level/03-twist_command.py", 60, ("Safe position reached", "Stopping the robot"),
+            True, _moved_away_from_home),
+    Example("102-Movement_high_level/04-send_joint_speeds.py", 60, ("Joint angles reached", "Stopping the robot"),
+            True, lambda emu: _settled(emu)),
+    Example("110-Waypoints/01-send_angular_wapoint_trajectory.py", 120,
+            ("Safe position reached", "Angular movement completed"), True,
+            _at_joints([42.0, 334.0, 79.0, 241.0, 305.0, 56.0])),
+    Example("110-Waypoints/02-send_cartesian_waypoint_trajectory.py", 90,
+            ("Safe position reached", "Cartesian trajectory with no optimization completed",
+             "Cartesian trajectory with optimization completed"), True, _at_position([0.350, 0.050, 0.300])),
+]
+
+
+@pytest.mark.parametrize("example", [pytest.param(e, id=e.id, marks=[pytest.mark.slow] if e.motion else [])
+                                     for e in EXAMPLES])
+def test_official_example(official: Official, emulator: Emulator, caplog, example: Example) -> None:
+    script = official.examples / example.path
+    if not script.is_file():
+        pytest.skip(f"{script} is not in KORTEX_EXAMPLES")
+    result = run_official(official, [str(BOOTSTRAP), str(emulator.port), str(script), "--ip", "127.0.0.1"],
+                          example.timeout_s)
+    report = f"\n--- stdout\n{result.stdout[-4000:]}\n--- stderr\n{result.stderr[-4000:]}"
+    assert result.returncode == 0, f"{example.path} exited with {result.returncode}{report}"
+    for line in example.expect:
+        assert line in result.stdout, f"{example.path} did not print {line!r}{report}"
+    if example.motion:
+        assert "ACTION_ABORT" not in result.stdout, f"a motion was aborted{report}"
+        assert "ACTION_END" in result.stdout, report
+    # the client's keep-alive thread prints this when no response came for session_inactivity_timeout
+    assert "Connection timeout detected" not in result.stderr, report
+    # every example ends with CloseSession; the emulator must have received and honoured it
+    assert any("closed: closed by the client" in r.getMessage() for r in caplog.records), report
+    assert emulator.core.sessions.sessions() == []
+    if example.final is not None:
+        example.final(emulator)
+
+
+def test_official_client_session(official: Official, emulator: Emulator, caplog) -> None:
+    result = run_official(official, [str(SESSION_PROBE), str(emulator.port)], 30)
+    assert result.returncode == 0, f"--- stdout\n{result.stdout}\n--- stderr\n{result.stderr}"
+    out = json.loads(result.stdout.strip().splitlines()[-1])
+    good = out["good"]
+    assert good["arm_state"] == "ARMSTATE_SERVOING_READY"
+    assert good["connections"] == 1
+    # 0.8 s idle with a 150 ms keep-alive interval: several KeepAlives, each answered within 120 ms
+    assert good["keep_alive_ok"] >= 3 and good["keep_alive_timeout"] == 0, good
+    assert any("closed: closed by the client" in r.getMessage() for r in caplog.records)
+    assert out["wrong_password"] == {"raised": "KServerException", "code": ERROR_PROTOCOL_SERVER,
+                                     "sub_code": INVALID_PASSWORD}
+    assert out["unknown_user"] == {"raised": "KServerException", "code": ERROR_PROTOCOL_SERVER,
+                                   "sub_code": USER_NOT_FOUND}
+    assert emulator.core.sessions.sessions() == []
