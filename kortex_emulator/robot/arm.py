@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import logging
 import threading
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable, Sequence
 
 import numpy as np
@@ -87,6 +87,9 @@ class RobotConfig:
     joint_speed_limits_deg_s: tuple = tuple(JOINT_SPEED_LIMITS_DEG_S)
     joint_accel_limits_deg_s2: tuple = tuple(JOINT_ACCEL_LIMITS_DEG_S2)
     controller_omega: float = 60.0  # rad/s, PD bandwidth of the joint controller
+    #: Online references (twists, joint speeds, low-level commands, stops) are recomputed every
+    #: this many physics steps (4: 250 Hz) and held in between; 1 = every step.
+    online_control_steps: int = 4
 
 
 @dataclass(frozen=True)
@@ -134,7 +137,7 @@ class ArmSim:
         else:
             q0 = self._joint_target(cfg.start_joints_deg)
         self.dyn = JointDynamics(self.model, q0, self.dt, cfg.controller_omega)
-        self.dyn.vmax = np.minimum(self.dyn.vmax, qd_max)
+        self.dyn.set_speed_limits(np.minimum(self.dyn.vmax, qd_max))
         self.q_ref = q0.copy()
         self.qd_ref = np.zeros(6)
         self.qdd_ref = np.zeros(6)
@@ -148,7 +151,13 @@ class ArmSim:
         self.in_fault = False
         self.low_level = False
         self._brake_time = 1.0 / cfg.jerk_factor  # extra stopping time from the jerk limit
-        self._online_accel = 4.0 * qdd_max  # bound on online reference accelerations
+        #: Online generators (twist, joint speeds, low level, stops) run every ``_ctl_steps`` steps.
+        self._ctl_steps = max(1, int(cfg.online_control_steps))
+        self._ctl_dt = self._ctl_steps * self.dt
+        self._ctl_lim = replace(self.lim, dt=self._ctl_dt)
+        self._online_dqd = 4.0 * qdd_max * self._ctl_dt  # bound on online reference accelerations
+        self._tick = 0
+        self._zero = np.zeros(6)
 
     # -- properties --------------------------------------------------------------------------
     @property
@@ -183,7 +192,7 @@ class ArmSim:
         return np.degrees(self.dyn.qd)
 
     def joint_torques(self) -> np.ndarray:
-        return self.dyn.tau.copy()
+        return np.array(self.dyn.tau)
 
     def tool_pose(self) -> np.ndarray:
         with self._lock:
@@ -238,40 +247,55 @@ class ArmSim:
             raise ValueError(f"n must be >= 0, got {n}")
         with self._lock:
             dyn = self.dyn
-            q_ref, qd_ref, qdd_ref = self.q_ref, self.qd_ref, self.qdd_ref
+            q_ref, qd_ref, qdd_ref, zero = self.q_ref, self.qd_ref, self.qdd_ref, self._zero
             i = 0
             while i < n:
                 gen = self._gen
                 if gen is None:
-                    if (np.abs(dyn.q - q_ref).max() < self.SETTLE_Q and np.abs(dyn.qd).max() < self.SETTLE_QD):
+                    if np.abs(dyn.q - q_ref).max() < self.SETTLE_Q and np.abs(dyn.qd).max() < self.SETTLE_QD:
                         self._steps += n - i  # at rest: nothing moves
                         return
-                    dyn.step(q_ref, qd_ref, qdd_ref)
-                elif type(gen) is PlannedMotion:
+                    dyn.step(q_ref, zero, zero)
+                    self._steps += 1
+                    i += 1
+                    continue
+                if type(gen) is PlannedMotion:
                     # Tight loop over the precomputed reference.
-                    gq, gqd, gqdd, k = gen.q, gen.qd, gen.qdd, gen.k
+                    k = gen.k
                     m = min(n - i, gen.n - k)
-                    step = dyn.step
+                    qn, qdn, qdd, step = gen.q_now, gen.qd_now, gen.qdd, dyn.step
                     for j in range(k, k + m):
-                        step(gq[j], gqd[j], gqdd[j])
+                        step(qn[j], qdn[j], qdd[j])
                     gen.k = k + m
                     self._steps += m
                     i += m
-                    q_ref[:] = gq[k + m - 1]
-                    qd_ref[:] = gqd[k + m - 1]
-                    qdd_ref[:] = gqdd[k + m - 1]
+                    last = k + m - 1
+                    q_ref[:] = gen.q[last]
+                    qd_ref[:] = gen.qd[last]
+                    qdd_ref[:] = gen.qdd[last]
                     if gen.k >= gen.n:
                         qd_ref[:] = 0.0
                         qdd_ref[:] = 0.0
                         self._finish()
                     continue
-                else:
-                    self._online_step(gen)
+                # Online generator: a new joint velocity every control period.
+                if self._tick == 0:
+                    qd_next = self._online_update(gen)
+                    np.subtract(qd_next, qd_ref, out=qdd_ref)
+                    qdd_ref /= self.dt
                     dyn.step(q_ref, qd_ref, qdd_ref)
+                    qd_ref[:] = qd_next
+                    qdd_ref[:] = 0.0
+                    self._tick = 0 if self._gen is not gen else (1 % self._ctl_steps)
+                else:
+                    dyn.step(q_ref, qd_ref, zero)
+                    self._tick = (self._tick + 1) % self._ctl_steps
+                q_ref += self.dt * qd_ref
                 self._steps += 1
                 i += 1
 
-    def _online_step(self, gen) -> None:
+    def _online_update(self, gen) -> np.ndarray:
+        """Next reference joint velocity of an online generator, after the governors."""
         lim = self.lim
         qd = gen.qd_next(self.q_ref)
         scale = 1.0
@@ -280,7 +304,7 @@ class ArmSim:
         if r > 1.0:
             scale = 1.0 / r
             qd *= scale
-        # Governor 2: tool linear speed of the next reference step.
+        # Governor 2: tool linear speed of the next reference steps.
         jac = self.kin.jacobian(self.q_ref)
         v = float(np.linalg.norm(jac[:3] @ qd))
         vmax = 0.98 * lim.lin_v
@@ -289,34 +313,32 @@ class ArmSim:
             scale *= vmax / v
         if gen.cartesian:
             gen.commit(scale)
-        # Acceleration bound of online references (keeps torques feasible); the speed limits
-        # still hold since both the old and the new velocity satisfy them.
+        # Bound the reference acceleration (keeps torques feasible); the speed limits still hold
+        # since the old and the new velocity both satisfy them.
         dqd = qd - self.qd_ref
-        amax = self._online_accel * self.dt
-        big = float(np.max(np.abs(dqd) / amax))
+        big = float(np.max(np.abs(dqd) / self._online_dqd))
         if big > 1.0:
             qd = self.qd_ref + dqd / big
-        np.subtract(qd, self.qd_ref, out=self.qdd_ref)
-        self.qdd_ref /= self.dt
-        self.qd_ref[:] = qd
-        self.q_ref += qd * self.dt
         if self._kind == "low_level":
-            return
+            gen.sync(qd)
+            return qd
         if self._kind != "stop":
             # Brake before a joint limit.
-            dist = np.where(qd > 0, lim.q_upper - self.q_ref, self.q_ref - lim.q_lower)
-            need = qd * qd / (2.0 * lim.qdd_max) + np.abs(qd) * self._brake_time + 1e-3
+            q = self.q_ref
+            dist = np.where(qd > 0, lim.q_upper - q, q - lim.q_lower)
+            need = qd * qd / (2.0 * lim.qdd_max) + np.abs(qd) * (self._brake_time + self._ctl_dt) + 1e-3
             hit = (np.abs(qd) > 1e-9) & (dist < need)
             if hit.any():
                 self._abort_and_stop("CONTROL_JOINT_POSITION_LIMIT",
                                      f"joint(s) {np.nonzero(hit)[0].tolist()} at their limit")
-                return
+                return self.qd_ref.copy()
             if isinstance(gen, TwistGenerator) and np.linalg.norm(gen.error[:3]) > 0.01:
                 self._abort_and_stop("CONTROL_OUTSIDE_WORKSPACE", "twist reached the workspace boundary")
-                return
+                return self.qd_ref.copy()
         if gen.at_rest:
-            self.qd_ref[:] = 0.0
             self._finish()
+            return np.zeros(6)
+        return qd
 
     def _finish(self) -> None:
         mid = self._id
@@ -332,13 +354,14 @@ class ArmSim:
 
     def _stop_generator(self, cartesian: bool):
         if cartesian:
-            return TwistGenerator(self.kin, self.lim, self.q_ref, self.qd_ref)
-        return JointVelocityGenerator(self.lim, self.qd_ref, self.qdd_ref)
+            return TwistGenerator(self.kin, self._ctl_lim, self.q_ref, self.qd_ref)
+        return JointVelocityGenerator(self._ctl_lim, self.qd_ref, np.zeros(6))
 
     def _abort_and_stop(self, sub: str, msg: str) -> None:
         cart = bool(getattr(self._gen, "cartesian", False))
         self._abort_current(sub, msg)
         self._gen, self._kind = self._stop_generator(cart), "stop"
+        self._tick = 0
 
     # -- commands ----------------------------------------------------------------------------
     def _check_ready(self, high_level: bool = True) -> None:
@@ -348,6 +371,7 @@ class ArmSim:
             raise MotionError("WRONG_SERVOING_MODE", "the arm is in low-level servoing")
 
     def _start(self, gen, kind: str) -> int:
+        self._tick = 0
         mid = self._next_id
         self._next_id += 1
         self._abort_current("SUB_ERROR_NONE", f"replaced by motion {mid}")
@@ -512,7 +536,7 @@ class ArmSim:
                 return self._id or 0
             if not np.any(twist):
                 return 0
-            gen = TwistGenerator(self.kin, self.lim, self.q_ref, self.qd_ref)
+            gen = TwistGenerator(self.kin, self._ctl_lim, self.q_ref, self.qd_ref)
             gen.set_target(twist)
             return self._start(gen, "twist")
 
@@ -529,7 +553,7 @@ class ArmSim:
                 return self._id or 0
             if not np.any(qd):
                 return 0
-            gen = JointVelocityGenerator(self.lim, self.qd_ref, self.qdd_ref)
+            gen = JointVelocityGenerator(self._ctl_lim, self.qd_ref, np.zeros(6))
             gen.set_target(qd)
             return self._start(gen, "joint_speeds")
 
@@ -540,6 +564,7 @@ class ArmSim:
                 return
             if self._kind == "low_level":
                 self._gen, self._kind = self._stop_generator(False), "stop"
+                self._tick = 0
                 return
             self._abort_and_stop("CONTROL_MANUAL_STOP", "stopped")
 
@@ -566,12 +591,13 @@ class ArmSim:
                 if self.low_level:
                     return
                 self._abort_current("LOW_LEVEL_SERVOING", "low-level servoing started")
-                self._gen = LowLevelGenerator(self.lim, self.q_ref, self.qd_ref)
+                self._gen = LowLevelGenerator(self._ctl_lim, self.q_ref, self.qd_ref)
                 self._kind, self._id = "low_level", None
                 self.low_level = True
             elif self.low_level:
                 self.low_level = False
                 self._gen, self._kind = self._stop_generator(False), "stop"
+                self._tick = 0
 
     def low_level_command(self, q_deg) -> None:
         """Joint position command (deg; wrapped angles are unwrapped near the reference)."""

@@ -75,17 +75,17 @@ class Limits:
 
 
 class PlannedMotion:
-    """Precomputed reference: row k is the reference at (k + 1) dt after the start."""
+    """Precomputed reference: row k of q, qd is the reference at (k + 1) dt after the start,
+    qdd[k] the acceleration over step k; q_now / qd_now are the references at k dt."""
 
-    def __init__(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, cartesian: bool) -> None:
+    def __init__(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, cartesian: bool,
+                 q0: np.ndarray, qd0: np.ndarray) -> None:
         self.q, self.qd, self.qdd = q, qd, qdd
+        self.q_now = np.vstack([q0[None, :], q[:-1]])
+        self.qd_now = np.vstack([qd0[None, :], qd[:-1]])
         self.cartesian = cartesian
         self.k = 0
         self.n = len(q)
-
-    @property
-    def duration(self) -> float:
-        return float(self.n)
 
 
 # -- helpers -------------------------------------------------------------------------------------
@@ -201,7 +201,7 @@ def plan_joint_motion(
         q, qd, qdd = _sample(traj, lim.dt)
         vmax = _max_tool_speed(kin, q, qd, stride=5)
         if vmax <= 0.98 * lim.lin_v:
-            return PlannedMotion(q, qd, qdd, cartesian=False)
+            return PlannedMotion(q, qd, qdd, False, q0, qd0)
         if duration is not None:
             raise MotionError(
                 "CONTROL_LARGE_SPEED", f"duration {duration:.3f} s would move the tool at {vmax:.3f} m/s > {lim.lin_v} m/s"
@@ -267,32 +267,64 @@ def plan_cartesian_line(
     kin: Kinematics, lim: Limits, q0: np.ndarray, qd0: np.ndarray, target: pin.SE3,
     v_lin: float, v_ang: float, duration: float | None = None,
 ) -> PlannedMotion:
-    """Straight tool path to ``target``; the tool moves at most ``v_lin`` m/s and ``v_ang`` rad/s."""
+    """Straight tool path to ``target``; the tool moves at most ``v_lin`` m/s and ``v_ang`` rad/s.
+
+    The path is one parameter u in [0, 1]: position ``p0 + u (p1 - p0)``, orientation
+    ``R0 exp(u log(R0^T R1))``. IK runs along the path at <= 1 mm / 0.5 deg spacing (a cubic spline
+    in u between), Ruckig plans u(t) with the linear/angular limits mapped onto u and scaled down
+    where the joint speed limits need it. Speeds are planned with a 0.5 % margin below the limits.
+    """
+    from scipy.interpolate import CubicSpline
+
     try:
         kin.ik(target, guess=q0)
     except IKError as err:
         raise MotionError(err.sub_code, err.message) from err
     start = kin.tool_se3(q0)
-    tw = kin.jacobian(q0) @ qd0
     d = target.translation - start.translation
     length = float(np.linalg.norm(d))
     rv = pin.log3(start.rotation.T @ target.rotation)
     angle = float(np.linalg.norm(rv))
-    sd0 = float(tw[:3] @ d / length) if length > 1e-12 else 0.0
-    pd0 = float((start.rotation.T @ tw[3:]) @ rv / angle) if angle > 1e-12 else 0.0
-    scale = 1.0
-    for _ in range(4):
-        seg = _line_segment(start, target, v_lin, v_ang, lim, scale, (sd0, pd0), duration)
-        if duration is not None and seg.traj.duration > duration + lim.dt:
+    if length < 1e-9 and angle < 1e-9:
+        q = q0[None, :].copy()
+        return PlannedMotion(q, np.zeros((1, 6)), -qd0[None, :] / lim.dt, True, q0, qd0)
+    v_lin = min(v_lin, 0.995 * lim.lin_v)
+    v_ang = min(v_ang, 0.995 * lim.ang_v)
+    # Limits of u (1/s, 1/s^2, 1/s^3).
+    def per_u(lin: float, ang: float) -> float:
+        return min(lin / length if length > 1e-9 else np.inf, ang / angle if angle > 1e-9 else np.inf)
+
+    u_v, u_a, u_j = per_u(v_lin, v_ang), per_u(lim.lin_a, lim.ang_a), per_u(lim.lin_j, lim.ang_j)
+    # Geometric pass: IK along the path.
+    n_geo = int(max(20, math.ceil(length / 1e-3), math.ceil(angle / np.radians(0.5))))
+    us = np.linspace(0.0, 1.0, n_geo + 1)
+
+    def pose_at(u: float) -> pin.SE3:
+        return pin.SE3(start.rotation @ pin.exp3(u * rv), start.translation + u * d)
+
+    q_geo = np.vstack([q0[None, :], _track_path(kin, lim, q0, lambda k: pose_at(us[k + 1]), n_geo)])
+    spline = CubicSpline(us, q_geo, axis=0)
+    dq_du = np.abs(spline(us, 1)).max(axis=0)
+    need = float(np.max(dq_du * u_v / lim.qd_max))
+    scale = 1.0 if need <= 0.97 else 0.97 / need
+    tw = kin.jacobian(q0) @ qd0
+    ud0 = float(tw[:3] @ d) / length**2 if length > 1e-9 else float((start.rotation.T @ tw[3:]) @ rv) / angle**2
+    for _ in range(3):
+        traj = _ruckig_rest_to_rest([0.0], [1.0], [u_v * scale], [u_a * scale**2], [u_j * scale**3],
+                                    v0=[ud0], min_duration=duration, phase=False)
+        if duration is not None and traj.duration > duration + lim.dt:
             raise MotionError(
-                "CONTROL_LARGE_SPEED", f"duration {duration:.3f} s is too short (needs {seg.traj.duration:.3f} s at the speed limits)"
+                "CONTROL_LARGE_SPEED",
+                f"duration {duration:.3f} s is too short (needs {traj.duration:.3f} s within the speed limits)",
             )
-        pose, n = _segments_pose_fn([seg], lim.dt)
-        q = _track_path(kin, lim, q0, pose, n)
+        u, _, _ = _sample(traj, lim.dt)
+        u = np.clip(u[:, 0], 0.0, 1.0)
+        q = spline(u)
+        q[-1] = q_geo[-1]
         qd, qdd = _finite_diff(q, q0, qd0, lim.dt)
         ratio = float(np.max(np.abs(qd) / lim.qd_max))
         if ratio <= 1.0:
-            return PlannedMotion(q, qd, qdd, cartesian=True)
+            return PlannedMotion(q, qd, qdd, True, q0, qd0)
         if duration is not None:
             raise MotionError("CONTROL_LARGE_SPEED", f"duration {duration:.3f} s needs joint speeds {ratio:.2f}x the limit")
         scale *= 0.95 / ratio
@@ -326,80 +358,91 @@ def plan_cartesian_waypoints(
     kin: Kinematics, lim: Limits, q0: np.ndarray, targets: list[pin.SE3], speeds: list[tuple[float, float]],
     blend_radii: list[float],
 ) -> PlannedMotion:
-    """Straight segments through the targets; a waypoint's blending radius rounds the corner."""
+    """Straight segments through the targets; a waypoint's blending radius rounds the corner.
+    Time-scaled (all segments alike) where the joint speed limits need it."""
     poses = [kin.tool_se3(q0)] + targets
-    segs = [_line_segment(poses[i], poses[i + 1], *speeds[i], lim, 1.0) for i in range(len(targets))]
-    base = []
-    for i in range(len(segs) - 1):
-        v = max(speeds[i][0], 1e-6)
-        base.append(min(blend_radii[i] / v, segs[i].traj.duration / 2, segs[i + 1].traj.duration / 2))
+    speeds = [(min(v, 0.995 * lim.lin_v), min(w, 0.995 * lim.ang_v)) for v, w in speeds]
+    scale = 1.0
+    for _ in range(4):
+        segs = [_line_segment(poses[i], poses[i + 1], *speeds[i], lim, scale) for i in range(len(targets))]
+        base = []
+        for i in range(len(segs) - 1):
+            v = max(speeds[i][0] * scale, 1e-6)
+            base.append(min(blend_radii[i] / v, segs[i].traj.duration / 2, segs[i + 1].traj.duration / 2))
 
-    def place(ov: list[float]) -> None:
-        t = 0.0
-        for i, s in enumerate(segs):
-            s.start = t
-            t += s.traj.duration - (ov[i] if i < len(ov) else 0.0)
+        def place(ov: list[float]) -> None:
+            t = 0.0
+            for i, s in enumerate(segs):
+                s.start = t
+                t += s.traj.duration - (ov[i] if i < len(ov) else 0.0)
 
-    def check(ov: list[float]) -> bool:
-        place(ov)
+        def check(ov: list[float]) -> bool:
+            place(ov)
+            pose, n = _segments_pose_fn(segs, lim.dt)
+            pts = np.array([pose(k).translation for k in range(0, n, 5)])
+            if len(pts) < 2:
+                return True
+            return float(np.max(np.linalg.norm(np.diff(pts, axis=0), axis=1))) / (5 * lim.dt) <= 0.99 * lim.lin_v
+
+        place(_overlaps_ok(check, base))
         pose, n = _segments_pose_fn(segs, lim.dt)
-        pts = np.array([pose(k).translation for k in range(0, n, 5)])
-        if len(pts) < 2:
-            return True
-        return float(np.max(np.linalg.norm(np.diff(pts, axis=0), axis=1))) / (5 * lim.dt) <= 0.99 * lim.lin_v
-
-    ov = _overlaps_ok(check, base)
-    place(ov)
-    pose, n = _segments_pose_fn(segs, lim.dt)
-    q = _track_path(kin, lim, q0, pose, n)
-    qd, qdd = _finite_diff(q, q0, np.zeros(6), lim.dt)
-    ratio = float(np.max(np.abs(qd) / lim.qd_max))
-    if ratio > 1.0:
-        raise MotionError("CONTROL_LARGE_SPEED", f"waypoint path needs joint speeds {ratio:.2f}x the limit; lower the speeds")
-    return PlannedMotion(q, qd, qdd, cartesian=True)
+        q = _track_path(kin, lim, q0, pose, n)
+        qd, qdd = _finite_diff(q, q0, np.zeros(6), lim.dt)
+        ratio = float(np.max(np.abs(qd) / lim.qd_max))
+        if ratio <= 1.0:
+            return PlannedMotion(q, qd, qdd, True, q0, np.zeros(6))
+        scale *= 0.95 / ratio
+    raise MotionError("CONTROL_OUTSIDE_WORKSPACE", "waypoint path passes too close to a singularity")
 
 
 def plan_angular_waypoints(
     kin: Kinematics, lim: Limits, q0: np.ndarray, targets: list[np.ndarray], durations: list[float | None],
     speed: np.ndarray, blend: bool,
 ) -> PlannedMotion:
-    """Joint-space segments through the targets; with ``blend`` consecutive segments overlap."""
+    """Joint-space segments through the targets; with ``blend`` consecutive segments overlap.
+    Time-scaled so the tool speed stays below the limit (refused if durations forbid it)."""
     starts = [q0] + targets[:-1]
-    trajs = [
-        _ruckig_rest_to_rest(starts[i], targets[i], speed, lim.qdd_max, lim.qddd_max, min_duration=durations[i])
-        for i in range(len(targets))
-    ]
-    for i, tr in enumerate(trajs):
-        if durations[i] is not None and tr.duration > durations[i] + lim.dt:
-            raise MotionError("CONTROL_LARGE_SPEED", f"waypoint {i}: duration {durations[i]} s too short")
-    base = [min(trajs[i].duration, trajs[i + 1].duration) / 4 if blend else 0.0 for i in range(len(trajs) - 1)]
-
-    def build(ov: list[float]):
-        t, st = 0.0, []
+    scale = 1.0
+    fixed = any(d is not None for d in durations)
+    for _ in range(4):
+        trajs = [
+            _ruckig_rest_to_rest(starts[i], targets[i], speed * scale, lim.qdd_max * scale**2,
+                                 lim.qddd_max * scale**3, min_duration=durations[i])
+            for i in range(len(targets))
+        ]
         for i, tr in enumerate(trajs):
-            st.append(t)
-            t += tr.duration - (ov[i] if i < len(ov) else 0.0)
-        n = max(1, math.ceil(max(s + tr.duration for s, tr in zip(st, trajs)) / lim.dt - 1e-9))
-        q = np.tile(q0, (n, 1))
-        qd = np.zeros((n, 6))
-        qdd = np.zeros((n, 6))
-        for i, (s, tr) in enumerate(zip(st, trajs)):
-            p, v, a = _sample(tr, lim.dt, t0=-s, n=n)
-            q += p - starts[i]
-            qd += v
-            qdd += a
-        return q, qd, qdd
+            if durations[i] is not None and tr.duration > durations[i] + lim.dt:
+                raise MotionError("CONTROL_LARGE_SPEED", f"waypoint {i}: duration {durations[i]} s too short")
+        base = [min(trajs[i].duration, trajs[i + 1].duration) / 4 if blend else 0.0 for i in range(len(trajs) - 1)]
 
-    def check(ov: list[float]) -> bool:
-        q, qd, _ = build(ov)
-        return bool(np.all(np.abs(qd) <= lim.qd_max)) and _max_tool_speed(kin, q, qd, 5) <= 0.98 * lim.lin_v
+        def build(ov: list[float]):
+            t, st = 0.0, []
+            for i, tr in enumerate(trajs):
+                st.append(t)
+                t += tr.duration - (ov[i] if i < len(ov) else 0.0)
+            n = max(1, math.ceil(max(s + tr.duration for s, tr in zip(st, trajs)) / lim.dt - 1e-9))
+            q = np.tile(q0, (n, 1))
+            qd = np.zeros((n, 6))
+            qdd = np.zeros((n, 6))
+            for i, (s, tr) in enumerate(zip(st, trajs)):
+                p, v, a = _sample(tr, lim.dt, t0=-s, n=n)
+                q += p - starts[i]
+                qd += v
+                qdd += a
+            return q, qd, qdd
 
-    ov = _overlaps_ok(check, base)
-    q, qd, qdd = build(ov)
-    vt = _max_tool_speed(kin, q, qd, 5)
-    if vt > 0.98 * lim.lin_v:
-        raise MotionError("CONTROL_LARGE_SPEED", f"angular waypoints move the tool at {vt:.3f} m/s; lower the speed")
-    return PlannedMotion(q, qd, qdd, cartesian=False)
+        def check(ov: list[float]) -> bool:
+            q, qd, _ = build(ov)
+            return bool(np.all(np.abs(qd) <= lim.qd_max)) and _max_tool_speed(kin, q, qd, 5) <= 0.98 * lim.lin_v
+
+        q, qd, qdd = build(_overlaps_ok(check, base))
+        vt = _max_tool_speed(kin, q, qd, 5)
+        if vt <= 0.98 * lim.lin_v:
+            return PlannedMotion(q, qd, qdd, False, q0, np.zeros(6))
+        if fixed:
+            break
+        scale *= 0.97 * lim.lin_v / vt
+    raise MotionError("CONTROL_LARGE_SPEED", "angular waypoints would exceed the tool speed limit")
 
 
 # -- online generators -------------------------------------------------------------------------
@@ -413,11 +456,11 @@ class TwistGenerator:
 
     cartesian = True
     GAIN = 20.0  # 1/s, pose error feedback
-    EPS = 0.004  # singular value below which the inverse is damped
-    LAMBDA_MAX = 0.02
+    LAMBDA = 2e-3  # DLS damping
 
     def __init__(self, kin: Kinematics, lim: Limits, q: np.ndarray, qd: np.ndarray) -> None:
         self.kin, self.lim = kin, lim
+        self._damp = self.LAMBDA**2 * np.eye(6)
         ref = kin.tool_se3(q)
         self.p = ref.translation.copy()
         self.r = ref.rotation.copy()
@@ -473,13 +516,9 @@ class TwistGenerator:
         e[:3] = self.p - cur.translation
         e[3:] = pin.log3(self.r @ cur.rotation.T)
         rhs = v + self.GAIN * e
-        # Damped least squares, damping only near singularities (sigma_min < EPS).
-        sv = np.linalg.svd(jac, compute_uv=False)
-        smin = sv[-1]
-        if smin >= self.EPS:
-            return np.linalg.solve(jac, rhs)
-        lam2 = (1.0 - (smin / self.EPS) ** 2) * self.LAMBDA_MAX**2
-        return jac.T @ np.linalg.solve(jac @ jac.T + lam2 * np.eye(6), rhs)
+        # Damped least squares with a small constant damping: exact away from singularities
+        # (relative error lambda^2 / sigma^2), bounded joint speeds near them.
+        return jac.T @ np.linalg.solve(jac @ jac.T + self._damp, rhs)
 
     def commit(self, scale: float) -> None:
         """Advance the Cartesian reference by the fraction of the step the governor allowed."""
@@ -537,24 +576,22 @@ class JointVelocityGenerator:
 
 
 class LowLevelGenerator:
-    """Follows streamed joint position commands within the joint speed/acceleration/jerk limits."""
+    """Follows streamed joint position commands within the joint speed and acceleration limits.
+
+    Velocity feed-forward (from successive commands) plus a square-root position law that can
+    always brake in time: ``v = v_cmd + sign(e) min(K |e|, sqrt(2 a |e|))``, then the change of
+    velocity per control period is bounded by the acceleration limit.
+    """
 
     cartesian = False
     at_rest = False
+    GAIN = 20.0  # 1/s
 
     def __init__(self, lim: Limits, q: np.ndarray, qd: np.ndarray) -> None:
         self.lim = lim
-        self.otg = Ruckig(6, lim.dt)
-        self.inp = InputParameter(6)
-        self.out = OutputParameter(6)
-        self.inp.current_position = np.asarray(q, dtype=float).tolist()
-        self.inp.current_velocity = np.asarray(qd, dtype=float).tolist()
-        self.inp.current_acceleration = [0.0] * 6
-        self.inp.target_position = self.inp.current_position
-        self.inp.target_velocity = [0.0] * 6
-        self.inp.max_velocity = lim.qd_max.tolist()
-        self.inp.max_acceleration = lim.qdd_max.tolist()
-        self.inp.max_jerk = lim.qddd_max.tolist()
+        self.target = np.array(q, dtype=float)
+        self.vel = np.zeros(6)
+        self.qd = np.array(qd, dtype=float)
         self._last: np.ndarray | None = None
         self._last_time = 0.0
 
@@ -563,13 +600,19 @@ class LowLevelGenerator:
         vel = np.zeros(6)
         if self._last is not None and now - self._last_time > 1e-9:
             vel = np.clip((q - self._last) / (now - self._last_time), -0.9 * self.lim.qd_max, 0.9 * self.lim.qd_max)
-            at_limit = (q <= self.lim.q_lower) | (q >= self.lim.q_upper)
-            vel[at_limit] = 0.0
+            vel[(q <= self.lim.q_lower) | (q >= self.lim.q_upper)] = 0.0
         self._last, self._last_time = q, now
-        self.inp.target_position = q.tolist()
-        self.inp.target_velocity = vel.tolist()
+        self.target, self.vel = q, vel
 
     def qd_next(self, q: np.ndarray) -> np.ndarray:
-        self.otg.update(self.inp, self.out)
-        self.out.pass_to_input(self.inp)
-        return np.array(self.out.new_velocity)
+        lim = self.lim
+        e = self.target - q
+        mag = np.minimum(self.GAIN * np.abs(e), np.sqrt(2.0 * lim.qdd_max * np.abs(e)))
+        v = np.clip(self.vel + np.sign(e) * mag, -lim.qd_max, lim.qd_max)
+        dv = np.clip(v - self.qd, -lim.qdd_max * lim.dt, lim.qdd_max * lim.dt)
+        self.qd = self.qd + dv
+        return self.qd.copy()
+
+    def sync(self, qd: np.ndarray) -> None:
+        """The arm's governor may have scaled the velocity: continue from what it applied."""
+        self.qd[:] = qd

@@ -1,0 +1,258 @@
+"""ArmSim behaviour: reaches, limits, stop / e-stop, events, and the tool speed bound."""
+
+import numpy as np
+import pytest
+
+from kortex_emulator.robot import (
+    DEFAULT_ACTIONS_DEG,
+    ArmSim,
+    CartesianWaypoint,
+    MotionError,
+    RobotConfig,
+)
+
+LIMIT = 0.25
+
+
+def run(arm: ArmSim, max_s: float = 20.0, chunk: int = 1) -> float:
+    """Step until idle; return the largest measured tool speed (checked every step)."""
+    vmax = 0.0
+    for _ in range(int(max_s / arm.dt / chunk)):
+        arm.step(chunk)
+        vmax = max(vmax, arm.tool_speed())
+        if not arm.busy:
+            break
+    assert not arm.busy, "motion did not finish"
+    return vmax
+
+
+@pytest.fixture()
+def arm():
+    a = ArmSim(RobotConfig())
+    a.events = []
+    a.add_listener(a.events.append)
+    return a
+
+
+def test_starts_at_planar_start_pose(arm):
+    assert np.allclose(arm.tool_table_cm(), (26, 4), atol=1e-4)
+    assert not arm.busy and not arm.in_fault and arm.active_motion_id is None
+    arm.step(1000)
+    assert np.allclose(arm.tool_table_cm(), (26, 4), atol=1e-4)  # holds still
+    assert arm.time == pytest.approx(1.0)
+
+
+def test_home_reaches_joint_angles(arm):
+    mid = arm.run_default_action("Home")
+    vmax = run(arm, chunk=2)
+    err = (arm.joint_positions_deg() - DEFAULT_ACTIONS_DEG["Home"] + 180) % 360 - 180
+    assert np.max(np.abs(err)) < 0.1
+    assert vmax <= LIMIT
+    assert [e.kind for e in arm.events] == ["start", "end"] and arm.events[0].motion_id == mid
+
+
+def test_wrapped_joint_target_and_duration(arm):
+    target = np.array([0, 343.96, 75.0, 0, 300.01, 0])  # Home as the services send it
+    arm.reach_joint_angles(target, duration_s=6.0)
+    t0 = arm.time
+    run(arm, chunk=2)
+    assert arm.time - t0 == pytest.approx(6.0, abs=0.01)
+    err = (arm.joint_positions_deg() - target + 180) % 360 - 180
+    assert np.max(np.abs(err)) < 0.1
+
+
+def test_reach_pose_within_1mm_and_speed(arm):
+    target = arm.table_pose(27, 35)
+    arm.reach_pose(target)
+    vmax = run(arm)
+    assert np.linalg.norm(arm.tool_pose()[:3] - target[:3]) < 1e-3
+    assert vmax <= LIMIT
+    # Then a lateral move in the far region at full speed.
+    target2 = arm.table_pose(8, 30)
+    arm.reach_pose(target2, translation_speed=0.25)
+    vmax = run(arm)
+    assert np.linalg.norm(arm.tool_pose()[:3] - target2[:3]) < 1e-3
+    assert 0.2 < vmax <= LIMIT
+
+
+def test_reach_pose_path_is_straight(arm):
+    arm.reach_pose(arm.table_pose(26, 20))
+    run(arm)
+    a, b = np.array(arm.tool_pose()[:3]), arm.table_pose(10, 30)[:3]
+    arm.reach_pose(arm.table_pose(10, 30))
+    dev = 0.0
+    while arm.busy:
+        arm.step(5)
+        p = arm.tool_pose()[:3]
+        u = (b - a) / np.linalg.norm(b - a)
+        dev = max(dev, np.linalg.norm((p - a) - ((p - a) @ u) * u))
+    assert dev < 1e-4
+
+
+def test_refusals(arm):
+    with pytest.raises(MotionError) as e:
+        arm.reach_pose(arm.table_pose(27, 35), translation_speed=0.3)
+    assert e.value.sub_code == "CONTROL_LARGE_SPEED"
+    with pytest.raises(MotionError) as e:
+        arm.reach_pose([1.5, 0, 0.2, 180, 0, 0])
+    assert e.value.sub_code == "CONTROL_OUTSIDE_WORKSPACE"
+    with pytest.raises(MotionError) as e:
+        arm.reach_joint_angles([0, 160, 0, 0, 0, 0])
+    assert e.value.sub_code == "CONTROL_JOINT_POSITION_LIMIT"
+    with pytest.raises(MotionError) as e:
+        arm.reach_joint_angles([0, 0, 0])
+    assert e.value.sub_code == "CONTROL_ACTUATOR_COUNT_MISMATCH"
+    with pytest.raises(MotionError) as e:
+        arm.reach_pose(arm.table_pose(27, 35), duration_s=0.2)
+    assert e.value.sub_code == "CONTROL_LARGE_SPEED"
+    assert not arm.busy and arm.events == []
+
+
+def test_twist_at_1m_s_is_clamped(arm):
+    mid = arm.set_twist([1.0, 0.0, 0.0], [0, 0, 0])
+    vmax = 0.0
+    for _ in range(1200):
+        arm.step(1)
+        vmax = max(vmax, arm.tool_speed())
+    assert 0.23 < vmax <= LIMIT
+    assert arm.active_motion_id == mid
+    # Orientation stays tool-down while twisting.
+    dth = (arm.tool_pose()[3:] - [180, 0, -90] + 180) % 360 - 180
+    assert np.max(np.abs(dth)) < 0.1
+    # New twists at any rate keep the same motion; zero twist ends it.
+    assert arm.set_twist([0.0, 0.1, 0.0], [0, 0, 0]) == mid
+    arm.step(300)
+    assert arm.set_twist([0, 0, 0], [0, 0, 0]) == mid
+    vmax = max(vmax, run(arm))
+    assert vmax <= LIMIT
+    assert [e.kind for e in arm.events] == ["start", "end"]
+    assert arm.tool_speed() < 1e-3
+
+
+def test_stop_decelerates_to_rest(arm):
+    arm.set_twist([0.2, 0.0, 0.0], [0, 0, 0])
+    arm.step(1500)
+    v0 = arm.tool_speed()
+    assert v0 > 0.15
+    p0 = arm.tool_pose()[:3]
+    arm.stop()
+    assert arm.events[-1].kind == "abort" and arm.events[-1].abort_sub_code == "CONTROL_MANUAL_STOP"
+    speeds = []
+    while arm.busy:
+        arm.step(10)
+        speeds.append(arm.tool_speed())
+    assert len(speeds) * 10 * arm.dt < 1.0  # 0.2 m/s at 0.5 m/s^2: ~0.5 s
+    assert speeds[-1] < 1e-3
+    assert max(speeds) <= v0 + 1e-3
+    dist = np.linalg.norm(arm.tool_pose()[:3] - p0)
+    assert 0.02 < dist < 0.08  # v^2 / (2 a) = 0.04 m, plus the jerk-limited phase
+    arm.step(500)
+    assert arm.tool_speed() < 1e-6
+
+
+def test_stop_during_joint_motion(arm):
+    arm.run_default_action("Home")
+    arm.step(1500)
+    arm.stop()
+    run(arm)
+    assert np.max(np.abs(arm.joint_velocities_deg())) < 0.01
+
+
+def test_estop_halts_and_faults(arm):
+    mid = arm.reach_pose(arm.table_pose(27, 35))
+    arm.step(800)
+    q = arm.joint_positions_deg()
+    arm.estop()
+    assert arm.events[-1] == type(arm.events[-1])("abort", mid, "ROBOT_IN_EMERGENCY_STOP", "emergency stop")
+    assert np.all(arm.joint_velocities_deg() == 0.0)
+    arm.step(500)
+    assert np.allclose(arm.joint_positions_deg(), q, atol=1e-6)
+    assert arm.in_fault
+    for call in (lambda: arm.reach_joint_angles(DEFAULT_ACTIONS_DEG["Home"]),
+                 lambda: arm.set_twist([0.1, 0, 0], [0, 0, 0]),
+                 lambda: arm.reach_pose(arm.table_pose(26, 10))):
+        with pytest.raises(MotionError) as e:
+            call()
+        assert e.value.sub_code == "ROBOT_IN_FAULT"
+    arm.clear_faults()
+    arm.reach_pose(arm.table_pose(26, 10))
+    run(arm)
+    assert np.allclose(arm.tool_table_cm(), (26, 10), atol=0.1)
+
+
+def test_replaced_motion_aborts(arm):
+    first = arm.reach_pose(arm.table_pose(27, 35))
+    arm.step(1000)
+    second = arm.reach_pose(arm.table_pose(10, 20))
+    kinds = [(e.kind, e.motion_id) for e in arm.events]
+    assert kinds == [("start", first), ("abort", first), ("start", second)]
+    vmax = run(arm)
+    assert vmax <= LIMIT
+    assert arm.events[-1].kind == "end" and arm.events[-1].motion_id == second
+    assert np.linalg.norm(arm.tool_pose()[:3] - arm.table_pose(10, 20)[:3]) < 1e-3
+
+
+def test_cartesian_waypoints(arm):
+    arm.reach_pose(arm.table_pose(26, 15))
+    run(arm)
+    wps = [CartesianWaypoint(arm.table_pose(26, 25), blending_radius=0.03),
+           CartesianWaypoint(arm.table_pose(40, 30), blending_radius=0.0)]
+    assert arm.validate_waypoints(wps, "cartesian") == []
+    arm.play_waypoints(wps, "cartesian")
+    vmax = run(arm)
+    assert vmax <= LIMIT
+    assert np.linalg.norm(arm.tool_pose()[:3] - wps[-1].pose[:3]) < 1e-3
+    bad = arm.validate_waypoints([arm.table_pose(26, 20), [1.5, 0, 0.2, 180, 0, 0]], "cartesian")
+    assert bad and bad[0][0] == 1 and bad[0][1] == "CONTROL_OUTSIDE_WORKSPACE"
+    bad = arm.validate_waypoints([CartesianWaypoint(arm.table_pose(26, 20), max_linear_speed=0.5)], "cartesian")
+    assert bad[0][1] == "CONTROL_LARGE_SPEED"
+
+
+def test_angular_waypoints(arm):
+    home = DEFAULT_ACTIONS_DEG["Home"]
+    mid = np.array(arm.joint_positions_deg()) * 0.5 + home * 0.5
+    assert arm.validate_waypoints([mid, home], "angular") == []
+    bad = arm.validate_waypoints([mid, [0, 170, 0, 0, 0, 0]], "angular")
+    assert bad[0][:2] == (1, "CONTROL_JOINT_POSITION_LIMIT")
+    arm.play_waypoints([mid, home], "angular", use_optimal_blending=True)
+    assert run(arm) <= LIMIT
+    err = (arm.joint_positions_deg() - home + 180) % 360 - 180
+    assert np.max(np.abs(err)) < 0.1
+
+
+def test_joint_speeds_brake_before_limit(arm):
+    arm.set_joint_speeds([40, 0, 0, 0, 0, 0])
+    for _ in range(20000):
+        arm.step(5)
+        if not arm.busy:
+            break
+    assert arm.events[-1].kind == "abort" and arm.events[-1].abort_sub_code == "CONTROL_JOINT_POSITION_LIMIT"
+    assert arm.joint_positions_deg()[0] <= arm.joint_limits_deg[0, 1]
+    assert abs(arm.joint_velocities_deg()[0]) < 0.01
+
+
+def test_low_level_follows_commands(arm):
+    arm.set_low_level(True)
+    with pytest.raises(MotionError) as e:
+        arm.reach_pose(arm.table_pose(26, 10))
+    assert e.value.sub_code == "WRONG_SERVOING_MODE"
+    q0 = arm.joint_positions_deg()
+    vmax = 0.0
+    for k in range(3000):  # 1 kHz stream: a slow sinusoid on J0 and J1
+        t = k * 0.001
+        cmd = q0 + np.array([10, 8, 0, 0, 0, 0]) * np.sin(2 * np.pi * 0.3 * t)
+        arm.low_level_command(cmd % 360)
+        arm.step(1)
+        vmax = max(vmax, arm.tool_speed())
+    assert vmax <= LIMIT
+    assert np.max(np.abs(arm.joint_positions_deg() - cmd)) < 1.0
+    arm.set_low_level(False)
+    run(arm)
+    assert not arm.low_level
+
+
+def test_ik_and_fk_api(arm):
+    q = arm.inverse_kinematics(arm.table_pose(30, 25))
+    assert np.allclose(arm.forward_kinematics(q)[:3], arm.table_pose(30, 25)[:3], atol=1e-6)
+    assert arm.joint_limits_deg.shape == (6, 2)
+    assert arm.joint_speed_limits_deg_s.shape == (6,) and arm.joint_accel_limits_deg_s2.shape == (6,)
