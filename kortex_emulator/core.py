@@ -118,9 +118,13 @@ class EmulatorCore:
         return motion_id
 
     def _connection_timeout(self, session: Session) -> None:
+        self._release(session, "went silent")
+
+    def _release(self, session: Session, why: str) -> None:
+        """Stop the motion ``session`` started and give back low-level control it held."""
         with self.lock:
             if self.motion_owner == session.id and self.arm.busy:
-                log.warning("%s went silent: stopping the motion it started", session.label)
+                log.warning("%s %s: stopping the motion it started", session.label, why)
                 self.arm.stop()
                 self.motion_owner = None
             if self.low_level_owner == session.id:
@@ -131,7 +135,7 @@ class EmulatorCore:
 
     def _session_closed(self, session: Session, reason: str) -> None:
         self.notifier.drop_connection(session.conn)
-        self._connection_timeout(session)
+        self._release(session, f"closed ({reason})")
 
     # ----------------------------------------------------------- notifications
     def _on_motion_event(self, event) -> None:

@@ -135,6 +135,11 @@ class ArmDriver(abc.ABC):
         """Straight-line reach to W (x, y) at the plane height, tool down."""
 
     @abc.abstractmethod
+    def move_joints(self, angles_deg: Sequence[float], speed_deg_s: float = 20.0, wait: bool = True,
+                    timeout_s: float = 60.0) -> Optional[MotionResult]:
+        """Joint-space reach (degrees, any equivalent of [0, 360)); the tool path is not a line."""
+
+    @abc.abstractmethod
     def follow_path(self, points_cm: Sequence[tuple[float, float]], speed_cm_s: float = 10.0,
                     blending_radius_cm: float = 0.0, wait: bool = True,
                     timeout_s: float = 120.0) -> Optional[MotionResult]:

@@ -343,6 +343,23 @@ class KortexArm(ArmDriver):
         action.reach_pose.constraint.speed.translation = speed_cm_s / 100.0
         return self._execute(action, wait, timeout_s)
 
+    def move_joints(self, angles_deg: Sequence[float], speed_deg_s: float = 20.0, wait: bool = True,
+                    timeout_s: float = 60.0) -> Optional[MotionResult]:
+        angles = [float(a) for a in angles_deg]
+        if len(angles) != 6 or not all(math.isfinite(a) for a in angles):
+            raise ArmCommandError(f"move_joints needs 6 finite angles, got {angles_deg!r}",
+                                  sub_code="CONTROL_ACTUATOR_COUNT_MISMATCH")
+        if not (math.isfinite(speed_deg_s) and speed_deg_s > 0):
+            raise ArmCommandError(f"joint speed {speed_deg_s} deg/s must be positive", sub_code="CONTROL_INVALID_SPEED")
+        action = Base_pb2.Action(name="neucf move_joints")
+        action.handle.CopyFrom(self._new_handle(Base_pb2.REACH_JOINT_ANGLES))
+        cja = action.reach_joint_angles
+        for i, a in enumerate(angles):
+            cja.joint_angles.joint_angles.add(joint_identifier=i, value=a % 360.0)
+        cja.constraint.type = Base_pb2.JOINT_CONSTRAINT_SPEED
+        cja.constraint.value = speed_deg_s
+        return self._execute(action, wait, timeout_s)
+
     def move_to_pose(self, pose: Sequence[float], speed_m_s: float = 0.1, wait: bool = True,
                      timeout_s: float = 60.0) -> Optional[MotionResult]:
         """Reach a base-frame pose (m, deg); the table workspace check does not apply (bring-up use)."""

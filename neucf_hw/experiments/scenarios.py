@@ -54,6 +54,9 @@ class BeaconEvent:
     id: int
     kind: Optional[BeaconKind] = None  # place only
     position_cm: Optional[tuple[float, float]] = None  # place and move
+    after_onset: bool = False  # t counts from the controller's movement onset, not the trial start
+    selected: bool = False  # id "selected": the beacon the controller is reaching for (resolved at run time;
+    #                         ``id`` holds the static stand-in: the target that is not expected to be reached)
 
 
 @dataclass(frozen=True)
@@ -156,16 +159,24 @@ def _beacon_point(v: Any, where: str) -> tuple[float, float]:
 
 
 def _parse_event(d: Any, where: str, time_limit: float) -> BeaconEvent:
-    d = _check_keys(d, where, {"t", "action", "id", "kind", "position_cm"}, {"t", "action", "id"})
+    d = _check_keys(d, where, {"t", "action", "id", "kind", "position_cm", "after"}, {"t", "action", "id"})
     t = _number(d["t"], where + ".t", 0.0)
     if t >= time_limit:
         raise ScenarioError(f"{where}.t: {t:g} s is not before the time limit {time_limit:g} s")
     action = d["action"]
     if action not in ACTIONS:
         raise ScenarioError(f"{where}.action: {action!r} is not one of {list(ACTIONS)}")
+    after = d.get("after", "start")
+    if after not in ("start", "movement_onset"):
+        raise ScenarioError(f"{where}.after: {after!r} is not 'start' or 'movement_onset'")
     bid = d["id"]
-    if isinstance(bid, bool) or not isinstance(bid, int) or bid < 0:
-        raise ScenarioError(f"{where}.id: expected a non-negative integer, got {bid!r}")
+    selected = bid == "selected"
+    if selected:
+        if action == "place":
+            raise ScenarioError(f"{where}.id: 'selected' is only allowed for move and remove")
+        bid = -1  # resolved by _parse_setup
+    elif isinstance(bid, bool) or not isinstance(bid, int) or bid < 0:
+        raise ScenarioError(f"{where}.id: expected a non-negative integer or 'selected', got {bid!r}")
     kind = None
     if action == "place":
         if "kind" not in d:
@@ -184,14 +195,14 @@ def _parse_event(d: Any, where: str, time_limit: float) -> BeaconEvent:
         pos = _beacon_point(d["position_cm"], where + ".position_cm")
     elif "position_cm" in d:
         raise ScenarioError(f"{where}.position_cm: not allowed for remove")
-    return BeaconEvent(t, action, bid, kind, pos)
+    return BeaconEvent(t, action, bid, kind, pos, after_onset=after == "movement_onset", selected=selected)
 
 
 def _validate_sequence(events: list[BeaconEvent], where: str, min_sep: float) -> None:
     on: dict[int, PlacedBeacon] = {}
     for i, e in enumerate(events):
         w = f"{where}.events[{i}]"
-        if i and e.t < events[i - 1].t:
+        if i and e.t < events[i - 1].t and not (e.after_onset or events[i - 1].after_onset):
             raise ScenarioError(f"{w}.t: {e.t:g} s is before the previous event ({events[i - 1].t:g} s); "
                                 "list events in time order")
         if e.action == "place" and e.id in on:
@@ -208,6 +219,24 @@ def _validate_sequence(events: list[BeaconEvent], where: str, min_sep: float) ->
                     if d < min_sep:
                         raise ScenarioError(f"{w}.position_cm: beacons {a.id} and {b.id} are {d:.1f} cm apart "
                                             f"at t={e.t:g} s (minimum {min_sep:g} cm)")
+
+
+def _resolve_selected(events: list[BeaconEvent], reach: Any, where: str) -> list[BeaconEvent]:
+    """Give each 'selected' event a static stand-in id: the one target present then that is not
+    the expected one (so the static checks can replay the setup)."""
+    from dataclasses import replace as _replace
+
+    out: list[BeaconEvent] = []
+    for i, e in enumerate(events):
+        if e.selected:
+            on = _replay([x for x in out if x.t <= e.t], e.t)
+            others = [b.id for b in on.values() if b.kind is BeaconKind.TARGET and b.id != reach]
+            if len(others) != 1:
+                raise ScenarioError(f"{where}.events[{i}].id: 'selected' needs exactly one target besides the "
+                                    f"expected one on the table at t={e.t:g} s, found {len(others)}")
+            e = _replace(e, id=others[0])
+        out.append(e)
+    return out
 
 
 def _apply(on: dict[int, PlacedBeacon], e: BeaconEvent) -> dict[int, PlacedBeacon]:
@@ -236,9 +265,10 @@ def _parse_setup(d: Any, where: str, defaults: Mapping[str, Any], min_sep: float
     if not isinstance(d["events"], list) or not d["events"]:
         raise ScenarioError(f"{where}.events: expected a non-empty list")
     events = [_parse_event(e, f"{where}.events[{i}]", limit) for i, e in enumerate(d["events"])]
+    ex = _check_keys(d["expected"], where + ".expected", {"reach", "stop"}, set())
+    events = _resolve_selected(events, ex.get("reach"), where)
     _validate_sequence(events, where, min_sep)
 
-    ex = _check_keys(d["expected"], where + ".expected", {"reach", "stop"}, set())
     stop = ex.get("stop", False)
     if not isinstance(stop, bool):
         raise ScenarioError(f"{where}.expected.stop: expected true or false, got {stop!r}")

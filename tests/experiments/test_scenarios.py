@@ -48,14 +48,33 @@ def test_scenario_semantics():
         assert any(b.kind is BeaconKind.STOP for b in st.final_beacons().values())
     sw1 = S.load_builtin("switch_1").setups[0]
     assert set(sw1.beacons_at(0)) == {1} and set(sw1.final_beacons()) == {2}
-    assert sw1.cue_times() == [10.0]
+    assert sw1.cue_times() == [1.5]
+    assert all(e.after_onset for e in sw1.events if e.t > 0)
     sw2 = S.load_builtin("switch_2")
     for st in sw2.setups:
         start = st.beacons_at(0)
         assert len(start) == 2
-        # the removed beacon (1) is the nearer one, so it is the one selected first
-        d = {i: math.dist(st.start_cm, b.position_cm) for i, b in start.items()}
-        assert d[1] < d[2] and st.expected.reach_id == 2 and set(st.final_beacons()) == {2}
+        # the removal targets whichever beacon the controller selected; statically it stands for beacon 1
+        removal = [e for e in st.events if e.action == "remove"]
+        assert len(removal) == 1 and removal[0].selected and removal[0].after_onset and removal[0].id == 1
+        assert st.expected.reach_id == 2 and set(st.final_beacons()) == {2}
+
+
+def test_selected_and_after_validation():
+    base = {"name": "x", "setups": [{"name": "A", "expected": {"reach": 2}, "events": [
+        {"t": 0, "action": "place", "id": 1, "kind": "target", "position_cm": [14, 34]},
+        {"t": 0, "action": "place", "id": 2, "kind": "target", "position_cm": [40, 38]},
+        {"t": 1, "action": "remove", "id": "selected", "after": "movement_onset"}]}]}
+    sc = S.parse_scenario(base)
+    assert sc.setups[0].events[2].id == 1
+    bad = {**base, "setups": [{**base["setups"][0], "events": base["setups"][0]["events"][:2] + [
+        {"t": 1, "action": "remove", "id": 3, "after": "later"}]}]}
+    with pytest.raises(S.ScenarioError, match="after"):
+        S.parse_scenario(bad)
+    bad2 = {**base, "setups": [{**base["setups"][0], "events": [base["setups"][0]["events"][0],
+            {"t": 1, "action": "remove", "id": "selected"}], "expected": {"stop": False, "reach": 1}}]}
+    with pytest.raises(S.ScenarioError, match="selected"):
+        S.parse_scenario(bad2)
 
 
 def test_roundtrip_file(tmp_path):

@@ -1,0 +1,160 @@
+"""Where a trial runs: the emulator in lockstep with its virtual camera, or a real lab.
+
+A ``World`` gives the runner four things: a clock (``now``, ``wait``), scripted beacon events
+(``apply``), the camera's beacon states (``beacons``) and the arm driver (``arm``). The runner's
+control loop is the same in both worlds: camera -> beacon states -> controller -> driver -> arm.
+"""
+from __future__ import annotations
+
+import logging
+import time
+from typing import Optional, Sequence
+
+from ..arm import ArmDriver, open_arm
+from ..beacons import BeaconState
+from .scenarios import BeaconEvent
+
+log = logging.getLogger(__name__)
+
+
+class World:
+    arm: ArmDriver
+    camera_fps: float = 15.0
+
+    def now(self) -> float:
+        raise NotImplementedError
+
+    def wait(self, seconds: float) -> None:
+        raise NotImplementedError
+
+    def reset(self) -> None:
+        """Clear the scene and restart the camera tracking before a trial."""
+
+    def apply(self, event: BeaconEvent) -> None:
+        raise NotImplementedError
+
+    def beacons(self) -> list[BeaconState]:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        self.arm.close()
+
+
+class EmulatorWorld(World):
+    """kortex_emulator in lockstep: time advances only when the runner waits."""
+
+    def __init__(self, arm_url: str, scene_target: str, camera_fps: float = 15.0, encoding: str = "raw") -> None:
+        import grpc
+
+        from ..camera.calibration import calibrate_from_corners
+        from ..camera.pipeline import BeaconPipeline
+        from ..camera.sources import open_source
+        from ..pb import neucf_scene_pb2 as pb, neucf_scene_pb2_grpc as pbg
+
+        self._pb = pb
+        self._channel = grpc.insecure_channel(scene_target, options=[("grpc.max_receive_message_length", 64 << 20)])
+        self.scene = pbg.SceneStub(self._channel)
+        state = self.scene.GetState(pb.Empty(), timeout=5.0)
+        if not state.lockstep:
+            raise ValueError("EmulatorWorld needs an emulator started with --lockstep")
+        self.camera_fps = camera_fps
+        self.source = open_source(f"emulator://{scene_target}?encoding={encoding}")
+        corners = self.source.table_corners_px
+        # the operator's calibration step, with the corners the virtual camera reports
+        self.calib = calibrate_from_corners(corners, resolution=(self.source.width, self.source.height),
+                                            source=f"emulator://{scene_target}")
+        self._pipeline_cls = BeaconPipeline
+        self.pipeline = BeaconPipeline(self.calib)
+        self.arm = open_arm(arm_url)
+        self._last_frame_t = -1e9
+        self._states: list[BeaconState] = []
+        self._time = state.time_s  # emulator time moves only in wait(), so it is known here
+
+    def now(self) -> float:
+        return self._time
+
+    def wait(self, seconds: float) -> None:
+        self._time = self.scene.Advance(self._pb.AdvanceRequest(seconds=seconds), timeout=60.0).time_s
+
+    def reset(self) -> None:
+        self.scene.ClearBeacons(self._pb.Empty(), timeout=5.0)
+        self.pipeline = self._pipeline_cls(self.calib)
+        self._last_frame_t = -1e9
+        self._states = []
+
+    def apply(self, event: BeaconEvent) -> None:
+        pb = self._pb
+        if event.action == "place":
+            kind = pb.TARGET if event.kind.value == "target" else pb.STOP
+            self.scene.PlaceBeacon(pb.PlaceBeaconRequest(kind=kind, x_cm=event.position_cm[0],
+                                                         y_cm=event.position_cm[1], id=event.id), timeout=5.0)
+        elif event.action == "move":
+            self.scene.MoveBeacon(pb.MoveBeaconRequest(id=event.id, x_cm=event.position_cm[0],
+                                                       y_cm=event.position_cm[1]), timeout=5.0)
+        elif event.action == "remove":
+            self.scene.RemoveBeacon(pb.BeaconId(id=event.id), timeout=5.0)
+        else:
+            raise ValueError(f"unknown beacon event action {event.action!r}")
+
+    def beacons(self) -> list[BeaconState]:
+        """The tracker's states; a new frame is taken once per camera period of emulator time."""
+        t = self.now()
+        if t - self._last_frame_t >= 1.0 / self.camera_fps - 1e-9:
+            frame = self.source.read()
+            if frame is not None:
+                self._states = self.pipeline.process(frame).beacons
+                self._last_frame_t = frame.t
+        return self._states
+
+    def close(self) -> None:
+        try:
+            self.arm.close()
+        finally:
+            self.source.close()
+            self._channel.close()
+
+
+class LabWorld(World):
+    """A real arm and camera: real time; beacon events are prompted to the operator."""
+
+    def __init__(self, arm_url: str, camera_url: str, calib_path: str, prompt=print) -> None:
+        from ..camera.calibration import load_calibration
+        from ..camera.pipeline import BeaconPipeline
+        from ..camera.sources import open_source
+
+        self.calib = load_calibration(calib_path)
+        self.source = open_source(camera_url)
+        self.pipeline = BeaconPipeline(self.calib, self.source)
+        self._pipeline_cls = BeaconPipeline
+        self.arm = open_arm(arm_url, calib=calib_path)
+        self._prompt = prompt
+        self._t0 = time.monotonic()
+        self._states: list[BeaconState] = []
+
+    def now(self) -> float:
+        return time.monotonic() - self._t0
+
+    def wait(self, seconds: float) -> None:
+        time.sleep(max(0.0, seconds))
+
+    def reset(self) -> None:
+        self._prompt("Clear the table of beacons, then press Enter")
+        input()
+        self.pipeline = self._pipeline_cls(self.calib, self.source)
+
+    def apply(self, event: BeaconEvent) -> None:
+        where = f" at ({event.position_cm[0]:.0f}, {event.position_cm[1]:.0f}) cm" if event.position_cm else ""
+        what = event.kind.value if event.kind else f"beacon {event.id}"
+        self._prompt(f"NOW: {event.action} {what}{where}")
+
+    def beacons(self) -> list[BeaconState]:
+        obs = self.pipeline.step()
+        if obs is not None:
+            self._states = obs.beacons
+        return self._states
+
+    def close(self) -> None:
+        try:
+            self.arm.close()
+        finally:
+            self.source.close()
