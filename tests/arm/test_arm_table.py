@@ -1,0 +1,88 @@
+"""TableFrame: W (cm) <-> base (m), the workspace test, calibration-file loading and its errors."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from neucf_hw.arm import TableFrame, TableFrameError, load_table_frame
+from neucf_hw.arm.table import START_CM
+
+REPO = __import__("pathlib").Path(__file__).resolve().parents[2]
+
+
+def test_round_trip_and_velocity_map() -> None:
+    rng = np.random.default_rng(1)
+    t = TableFrame()
+    for x, y in rng.uniform([0, 0], [52, 47], size=(20, 2)):
+        xb, yb, z = t.to_base(x, y)
+        assert t.to_table(xb, yb) == pytest.approx((x, y), abs=1e-9)
+        assert z == t.plane_z_m
+        vx, vy = t.velocity_to_base(x, y)
+        assert t.velocity_to_table(vx, vy) == pytest.approx((x, y), abs=1e-9)
+        assert np.hypot(vx, vy) == pytest.approx(np.hypot(x, y) / 100.0)
+
+
+def test_default_placement_matches_the_emulator() -> None:
+    from kortex_emulator.robot.planar import DEFAULT_TABLE
+
+    t = TableFrame()
+    for x, y in ((0, 0), (52, 0), (0, 47), START_CM, (27, 35)):
+        assert DEFAULT_TABLE.to_table(*t.to_base(x, y)[:2]) == pytest.approx((x, y), abs=1e-9)
+
+
+def test_pose_and_inside() -> None:
+    t = TableFrame()
+    assert t.pose(26, 4) == pytest.approx((*t.to_base(26, 4), 180.0, 0.0, -90.0))
+    assert t.inside(0.0, 0.0) and t.inside(52.0, 47.0)
+    assert not t.inside(0.5, 10, margin_cm=1.0) and not t.inside(26, 46.5, margin_cm=1.0)
+    assert not t.inside(-0.1, 10) and not t.inside(26, 47.1)
+
+
+@pytest.mark.parametrize("matrix, message", [
+    ([[0, 1, 0], [1, 0, 0]], "without stretching"),
+    ([[0, 0.01], [0.01, 0]], "2x3"),
+    ([[0, 0.01, float("nan")], [0.01, 0, 0]], "finite"),
+])
+def test_bad_matrix(matrix, message) -> None:
+    with pytest.raises(TableFrameError, match=message):
+        TableFrame(matrix=np.array(matrix, dtype=float))
+
+
+def test_bad_plane_height() -> None:
+    with pytest.raises(TableFrameError, match="plane_z_m"):
+        TableFrame(plane_z_m=3.0)
+
+
+def test_mapping_round_trip_and_errors() -> None:
+    t = TableFrame(plane_z_m=0.05)
+    assert TableFrame.from_mapping(t.to_mapping()).to_mapping() == t.to_mapping()
+    with pytest.raises(TableFrameError, match="unknown field"):
+        TableFrame.from_mapping({"matrix": t.matrix.tolist(), "angle": 3})
+    with pytest.raises(TableFrameError, match="matrix is missing"):
+        TableFrame.from_mapping({"plane_z_m": 0})
+    with pytest.raises(TableFrameError, match="tool_theta_deg must be a list of 3"):
+        TableFrame.from_mapping({"matrix": t.matrix.tolist(), "tool_theta_deg": [1, 2]})
+    with pytest.raises(TableFrameError, match="plane_z_m must be a number"):
+        TableFrame.from_mapping({"matrix": t.matrix.tolist(), "plane_z_m": "high"})
+
+
+def test_load_example_calibration() -> None:
+    path = REPO / "calib" / "example.yaml"
+    if not path.is_file():
+        pytest.skip("calib/example.yaml is absent")
+    t = load_table_frame(path)
+    assert t.plane_z_m == pytest.approx(0.05)
+    assert t.to_base(0, 0)[:2] == pytest.approx((0.14, -0.26))
+
+
+def test_load_errors(tmp_path) -> None:
+    with pytest.raises(TableFrameError, match="cannot read"):
+        load_table_frame(tmp_path / "missing.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("a: [1, 2\n")
+    with pytest.raises(TableFrameError, match="not valid yaml"):
+        load_table_frame(bad)
+    none = tmp_path / "none.json"
+    none.write_text('{"version": 1}')
+    with pytest.raises(TableFrameError, match="no 'table_to_base' block"):
+        load_table_frame(none)

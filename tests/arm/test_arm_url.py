@@ -1,0 +1,58 @@
+"""Arm URLs and the layered URL resolution (argument, NEUCF_ARM_URL, config file)."""
+from __future__ import annotations
+
+import pytest
+
+from neucf_hw.arm import open_arm, parse_arm_url, resolve_arm_url
+from neucf_hw.arm.url import ArmOptions
+
+
+def test_full_url() -> None:
+    u = parse_arm_url("kortex://alice:s%40cret@192.168.1.10:10005?udp_port=0&watchdog_ms=150&rpc_timeout_s=0.5")
+    assert (u.scheme, u.host, u.port, u.username, u.password) == ("kortex", "192.168.1.10", 10005, "alice", "s@cret")
+    assert u.options == ArmOptions(udp_port=0, watchdog_ms=150, rpc_timeout_s=0.5)
+    assert "s@cret" not in u.redacted() and "***" in u.redacted()
+
+
+def test_defaults() -> None:
+    u = parse_arm_url("kortex://10.0.0.2")
+    assert (u.port, u.username, u.password) == (10000, "admin", "admin")
+    assert u.options == ArmOptions()
+    assert u.options.udp_port == 10001 and u.options.watchdog_ms == 300
+
+
+@pytest.mark.parametrize("url, message", [
+    ("192.168.1.10", "not of the form"),
+    ("kortex://", "no host"),
+    ("kortex://h:99999", "invalid port"),
+    ("kortex://h/path", "has a path"),
+    ("kortex://h?speed=3", "unknown option 'speed'.*known options: connection_timeout_ms"),
+    ("kortex://h?retries=two", "retries='two'.*not a valid int"),
+    ("kortex://h?rpc_timeout_s=abc", "not a valid float"),
+    ("kortex://h?watchdog_ms=10", r"outside \[20, 60000\]"),
+    ("kortex://h?udp_port=70000", "outside"),
+    ("kortex://h?retries=1&retries=2", "given twice"),
+])
+def test_bad_urls_name_the_problem(url: str, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        parse_arm_url(url)
+
+
+def test_unknown_scheme() -> None:
+    with pytest.raises(ValueError, match="unknown arm URL scheme 'serial'"):
+        open_arm("serial://127.0.0.1")
+
+
+def test_resolution_order(tmp_path, monkeypatch) -> None:
+    config = tmp_path / "neucf.yaml"
+    config.write_text("arm_url: kortex://from-file\n")
+    monkeypatch.setenv("NEUCF_CONFIG", str(config))
+    monkeypatch.delenv("NEUCF_ARM_URL", raising=False)
+    assert resolve_arm_url() == "kortex://from-file"
+    monkeypatch.setenv("NEUCF_ARM_URL", "kortex://from-env")
+    assert resolve_arm_url() == "kortex://from-env"
+    assert resolve_arm_url("kortex://from-arg") == "kortex://from-arg"
+    monkeypatch.delenv("NEUCF_ARM_URL")
+    config.write_text("other: 1\n")
+    with pytest.raises(ValueError, match="no arm URL"):
+        resolve_arm_url()
