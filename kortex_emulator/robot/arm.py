@@ -29,15 +29,15 @@ Behaviour choices (Kortex-like; document for the services):
 from __future__ import annotations
 
 import logging
+import math
 import threading
 from dataclasses import dataclass, field, replace
-from typing import Callable, Sequence
+from typing import Callable
 
 import numpy as np
-import pinocchio as pin
 
 from .dynamics import JointDynamics
-from .kinematics import IKError, Kinematics, pose_to_se3, se3_to_pose
+from .kinematics import IKError, Kinematics, pose_to_se3
 from .model import (
     HOME_DEG,
     JOINT_ACCEL_LIMITS_DEG_S2,
@@ -158,6 +158,8 @@ class ArmSim:
         self._online_dqd = 4.0 * qdd_max * self._ctl_dt  # bound on online reference accelerations
         self._tick = 0
         self._zero = np.zeros(6)
+        # Worst-case braking distance from full joint speed (used as a cheap pre-test).
+        self._brake_margin = (qd_max**2 / (2 * qdd_max) + qd_max * (self._brake_time + self._ctl_dt) + 2e-3)
 
     # -- properties --------------------------------------------------------------------------
     @property
@@ -305,8 +307,8 @@ class ArmSim:
             scale = 1.0 / r
             qd *= scale
         # Governor 2: tool linear speed of the next reference steps.
-        jac = self.kin.jacobian(self.q_ref)
-        v = float(np.linalg.norm(jac[:3] @ qd))
+        lin = self.kin.jacobian(self.q_ref)[:3] @ qd
+        v = math.sqrt(float(lin @ lin))
         vmax = 0.98 * lim.lin_v
         if v > vmax:
             qd *= vmax / v
@@ -322,7 +324,7 @@ class ArmSim:
         if self._kind == "low_level":
             gen.sync(qd)
             return qd
-        if self._kind != "stop":
+        if self._kind != "stop" and self._near_limits(qd):
             # Brake before a joint limit.
             q = self.q_ref
             dist = np.where(qd > 0, lim.q_upper - q, q - lim.q_lower)
@@ -332,13 +334,20 @@ class ArmSim:
                 self._abort_and_stop("CONTROL_JOINT_POSITION_LIMIT",
                                      f"joint(s) {np.nonzero(hit)[0].tolist()} at their limit")
                 return self.qd_ref.copy()
-            if isinstance(gen, TwistGenerator) and np.linalg.norm(gen.error[:3]) > 0.01:
+        if self._kind != "stop":
+            if isinstance(gen, TwistGenerator) and float(gen.error[:3] @ gen.error[:3]) > 1e-4:
                 self._abort_and_stop("CONTROL_OUTSIDE_WORKSPACE", "twist reached the workspace boundary")
                 return self.qd_ref.copy()
         if gen.at_rest:
             self._finish()
             return np.zeros(6)
         return qd
+
+    def _near_limits(self, qd: np.ndarray) -> bool:
+        """Cheap pre-test: could any joint reach its limit within the worst-case braking distance?"""
+        margin = self._brake_margin
+        q = self.q_ref
+        return bool((q > self.lim.q_upper - margin).any() or (q < self.lim.q_lower + margin).any())
 
     def _finish(self) -> None:
         mid = self._id
