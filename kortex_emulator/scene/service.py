@@ -84,7 +84,9 @@ class SceneServicer(pb_grpc.SceneServicer):
 
     def GetCameraInfo(self, request, context):
         cam = self.scene.camera
-        out = pb.CameraInfo(width=cam.width, height=cam.height, fps=self.scene.fps)
+        cx, cy = cam.principal_point
+        out = pb.CameraInfo(width=cam.width, height=cam.height, fps=self.scene.fps, focal_px=cam.fx,
+                            principal_u=cx, principal_v=cy, camera_height_cm=cam.height_cm)
         for u, v in self.scene.table_corners_px():
             out.table_corners_px.add(u=float(u), v=float(v))
         return out

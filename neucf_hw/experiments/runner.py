@@ -7,7 +7,7 @@ planar velocity through the driver. The trial ends when the controller has reach
 and the tool has settled after the last scripted event, or at the scenario's time limit (36 s).
 
 Choices (README, "Experiments"): both controllers see only beacons the camera has seen within
-the last ``stale_s`` = 0.5 s, or that the arm itself hides from the camera (``BeaconView``); the
+the last ``stale_s`` = 0.25 s, or that the arm itself hides from the camera (``BeaconView``); the
 tracker's own "disappeared" state follows the paper (3 s). The polynomial baseline's duration
 T is NeuCF's operating time (movement onset to end) in the same setup and repeat.
 """
@@ -35,7 +35,7 @@ from .world import World
 log = logging.getLogger(__name__)
 
 CONTROL_PERIOD_S = 0.025
-STALE_S = 0.5
+STALE_S = 0.25
 OCCLUSION_CM = 8.0  # half the arm's silhouette width plus a ball radius plus margin
 SETTLE_SPEED_CM_S = 0.3
 SETTLE_TIME_S = 0.4
@@ -115,24 +115,52 @@ class BeaconView:
         self.stale_s = stale_s
         self.occlusion_cm = occlusion_cm
         self._clear_pos: dict[int, tuple[float, float]] = {}
+        self._dropped: dict[int, float] = {}  # id -> last_seen when it was dropped as removed
 
     def __call__(self, states: Sequence[BeaconState], now: float, arm_segment_cm) -> list[BeaconState]:
         out = []
         for b in states:
-            hidden = _distance_to_segment(self._clear_pos.get(b.id, b.table_cm), *arm_segment_cm) <= self.occlusion_cm
-            if b.visibility is Visibility.DISAPPEARED and not hidden:
-                self._clear_pos.pop(b.id, None)
+            if b.id in self._dropped:
+                if b.last_seen <= self._dropped[b.id]:
+                    continue  # removed; the arm coming over its old place does not bring it back
+                del self._dropped[b.id]  # seen again
+            fresh = now - b.last_seen <= self.stale_s
+            held = self._clear_pos.get(b.id)
+            hidden = _distance_to_segment(held or b.table_cm, *arm_segment_cm) <= self.occlusion_cm
+            if not hidden:
+                self._clear_pos[b.id] = b.table_cm
+                if fresh and b.visibility is not Visibility.DISAPPEARED:
+                    out.append(b)
+                else:
+                    self._dropped[b.id] = b.last_seen
                 continue
             if b.visibility is Visibility.DISAPPEARED:  # under the arm: hidden, not gone
                 b = replace(b, visibility=Visibility.STATIONARY)
-            if not hidden:
-                self._clear_pos[b.id] = b.table_cm
-                if now - b.last_seen <= self.stale_s:
-                    out.append(b)
-                continue
-            held = self._clear_pos.get(b.id)
             out.append(b if held is None else replace(b, table_cm=held))
         return out
+
+
+def _apply_event(layout: dict, e) -> dict:
+    layout = dict(layout)
+    if e.action == "place":
+        layout[e.id] = (e.kind.value, tuple(e.position_cm))
+    elif e.action == "move":
+        layout[e.id] = (layout[e.id][0], tuple(e.position_cm))
+    else:
+        layout.pop(e.id, None)
+    return layout
+
+
+def _scene_id_near(layout: dict, position_cm, within_cm: float = 6.0) -> Optional[int]:
+    """The placed target nearest to a position the camera reported (tracker ids are the camera's own)."""
+    if position_cm is None:
+        return None
+    best, best_d = None, within_cm
+    for sid, (kind, pos) in layout.items():
+        d = math.dist(pos, position_cm)
+        if kind == "target" and d <= best_d:
+            best, best_d = sid, d
+    return best
 
 
 def _distance_to_segment(p, a, b) -> float:
@@ -201,7 +229,8 @@ def run_trial(world: World, scenario: Scenario, setup: Setup, repeat: int, contr
     applied: set[int] = set()
     cues: list[float] = []
     removed: list[int] = []
-    current_target: Optional[int] = None
+    current_target_cm: Optional[tuple[float, float]] = None
+    layout: dict[int, tuple[str, tuple[float, float]]] = {}  # scene id -> (kind, position) as placed
     traj = Trajectory()
     t0 = world.now()
     onset = end = None
@@ -217,9 +246,12 @@ def run_trial(world: World, scenario: Scenario, setup: Setup, repeat: int, contr
             due = e.t if not e.after_onset else (None if onset is None else onset + e.t)
             if due is None or due > t + 1e-9:
                 continue
-            if e.selected and current_target is not None:
-                e = replace(e, id=current_target)
+            if e.selected:
+                chosen = _scene_id_near(layout, current_target_cm)
+                if chosen is not None:
+                    e = replace(e, id=chosen)
             world.apply(e)
+            layout = _apply_event(layout, e)
             applied.add(i)
             if e.action == "remove":
                 removed.append(e.id)
@@ -235,15 +267,15 @@ def run_trial(world: World, scenario: Scenario, setup: Setup, repeat: int, contr
             out = ctrl.step(beacons, fb.position_cm, fb.velocity_cm_s, now)
             activity = None
         phase = _phase_name(out.phase)
-        if out.target_id is not None:
-            current_target = out.target_id
+        if out.target_cm is not None:
+            current_target_cm = out.target_cm
         sent = arm.set_velocity(*out.velocity_cm_s)
         traj.add(now, fb.position_cm, fb.velocity_cm_s, sent, phase, activity)
         speed = fb.speed_cm_s
         if onset is None and (phase == "moving" or speed > 1.0):
             onset = now
         if phase in ("reached", "stopped"):
-            reached_id = out.target_id if phase == "reached" else None
+            reached_id = _scene_id_near(layout, out.target_cm) if phase == "reached" else None
             stopped = phase == "stopped"
             terminal = phase
         elif phase == "waiting" and terminal is not None:
@@ -264,12 +296,8 @@ def run_trial(world: World, scenario: Scenario, setup: Setup, repeat: int, contr
         t += CONTROL_PERIOD_S
     arm.stop()
     target_cm = None
-    if not stopped and reached_id is not None:
-        final = setup.final_beacons()
-        if reached_id in final:
-            target_cm = final[reached_id].position_cm
-    if target_cm is None and not stopped:
-        target_cm = setup.expected_target_cm()
+    if not stopped and reached_id is not None and reached_id in layout:
+        target_cm = layout[reached_id][1]
     first_place = next((e.t for e in events if e.action == "place"), 0.0)
     placed = [(e.kind.value, e.position_cm, f"#{e.id}") for e in events if e.action == "place"]
     return TrialResult(scenario.name, setup.name, repeat, controller, traj, target_cm, stopped, onset, end,

@@ -59,10 +59,13 @@ class EmulatorWorld(World):
             raise ValueError("EmulatorWorld needs an emulator started with --lockstep")
         self.camera_fps = camera_fps
         self.source = open_source(f"emulator://{scene_target}?encoding={encoding}")
-        corners = self.source.table_corners_px
-        # the operator's calibration step, with the corners the virtual camera reports
-        self.calib = calibrate_from_corners(corners, resolution=(self.source.width, self.source.height),
-                                            source=f"emulator://{scene_target}")
+        info = self.scene.GetCameraInfo(pb.Empty(), timeout=5.0)
+        corners = [(p.u, p.v) for p in info.table_corners_px]
+        # the operator's calibration step, with the corners and camera the virtual camera reports
+        self.calib = calibrate_from_corners(
+            corners, resolution=(info.width, info.height), source=f"emulator://{scene_target}",
+            focal_px=info.focal_px or None, principal_point=(info.principal_u, info.principal_v) if info.focal_px else None,
+            camera_height_cm=info.camera_height_cm or None)
         self._pipeline_cls = BeaconPipeline
         self.pipeline = BeaconPipeline(self.calib)
         self.arm = open_arm(arm_url)
