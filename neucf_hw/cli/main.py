@@ -148,7 +148,7 @@ def main(argv: Optional[list[str]] = None) -> int:
         return cmd_experiments(args, "static_1")
     if args.command == "experiments":
         return cmd_experiments(args, "static_1,static_2,stop,switch_1,switch_2")
-    func = getattr(args, "func", None)
+    func = getattr(args, "handler", None) or getattr(args, "func", None)
     if func is None:
         parser.print_help()
         return 2

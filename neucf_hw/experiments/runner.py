@@ -143,9 +143,10 @@ class BeaconView:
 def _apply_event(layout: dict, e) -> dict:
     layout = dict(layout)
     if e.action == "place":
-        layout[e.id] = (e.kind.value, tuple(e.position_cm))
+        layout[e.id] = (e.kind.value, tuple(e.position_cm), 1.0 if e.value is None else e.value)
     elif e.action == "move":
-        layout[e.id] = (layout[e.id][0], tuple(e.position_cm))
+        kind, _, value = layout[e.id]
+        layout[e.id] = (kind, tuple(e.position_cm), value)
     else:
         layout.pop(e.id, None)
     return layout
@@ -156,7 +157,7 @@ def _scene_id_near(layout: dict, position_cm, within_cm: float = 6.0) -> Optiona
     if position_cm is None:
         return None
     best, best_d = None, within_cm
-    for sid, (kind, pos) in layout.items():
+    for sid, (kind, pos, _value) in layout.items():
         d = math.dist(pos, position_cm)
         if kind == "target" and d <= best_d:
             best, best_d = sid, d
@@ -230,7 +231,7 @@ def run_trial(world: World, scenario: Scenario, setup: Setup, repeat: int, contr
     cues: list[float] = []
     removed: list[int] = []
     current_target_cm: Optional[tuple[float, float]] = None
-    layout: dict[int, tuple[str, tuple[float, float]]] = {}  # scene id -> (kind, position) as placed
+    layout: dict[int, tuple] = {}  # scene id -> (kind, position, expected outcome) as placed
     traj = Trajectory()
     t0 = world.now()
     onset = end = None
@@ -261,6 +262,10 @@ def run_trial(world: World, scenario: Scenario, setup: Setup, repeat: int, contr
         now = world.now() - t0
         beacons = view(world.beacons(), world.now(), (base_cm, fb.position_cm))
         if controller == "neucf":
+            for b in beacons:  # the expected outcome of what the camera sees, from the scene script
+                sid = _scene_id_near(layout, b.table_cm)
+                if sid is not None:
+                    ctrl.set_expected_outcome(b.id, layout[sid][2])
             out = ctrl.step(beacons, EndEffectorState(fb.position_cm, fb.velocity_cm_s), now)
             activity = out.activity
         else:

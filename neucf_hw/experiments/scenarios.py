@@ -54,6 +54,7 @@ class BeaconEvent:
     id: int
     kind: Optional[BeaconKind] = None  # place only
     position_cm: Optional[tuple[float, float]] = None  # place and move
+    value: Optional[float] = None  # place only: expected outcome (NeuCF's goods value), default 1
     after_onset: bool = False  # t counts from the controller's movement onset, not the trial start
     selected: bool = False  # id "selected": the beacon the controller is reaching for (resolved at run time;
     #                         ``id`` holds the static stand-in: the target that is not expected to be reached)
@@ -159,7 +160,7 @@ def _beacon_point(v: Any, where: str) -> tuple[float, float]:
 
 
 def _parse_event(d: Any, where: str, time_limit: float) -> BeaconEvent:
-    d = _check_keys(d, where, {"t", "action", "id", "kind", "position_cm", "after"}, {"t", "action", "id"})
+    d = _check_keys(d, where, {"t", "action", "id", "kind", "position_cm", "after", "value"}, {"t", "action", "id"})
     t = _number(d["t"], where + ".t", 0.0)
     if t >= time_limit:
         raise ScenarioError(f"{where}.t: {t:g} s is not before the time limit {time_limit:g} s")
@@ -195,7 +196,13 @@ def _parse_event(d: Any, where: str, time_limit: float) -> BeaconEvent:
         pos = _beacon_point(d["position_cm"], where + ".position_cm")
     elif "position_cm" in d:
         raise ScenarioError(f"{where}.position_cm: not allowed for remove")
-    return BeaconEvent(t, action, bid, kind, pos, after_onset=after == "movement_onset", selected=selected)
+    value = None
+    if "value" in d:
+        if action != "place":
+            raise ScenarioError(f"{where}.value: only allowed for place")
+        value = _number(d["value"], where + ".value", 0.0, 1.0)
+    return BeaconEvent(t, action, bid, kind, pos, value=value, after_onset=after == "movement_onset",
+                       selected=selected)
 
 
 def _validate_sequence(events: list[BeaconEvent], where: str, min_sep: float) -> None:
