@@ -64,6 +64,9 @@ for kind, port in (("tcp", tcp_port), ("udp", udp_port)):
     transport.disconnect()
     out[kind] = {"latencies": lat, "active_state": int(state.active_state)}
 out["errors"] = errors[:5]
+import google.protobuf
+from google.protobuf.internal import api_implementation
+out["protobuf"] = f"protobuf {google.protobuf.__version__} ({api_implementation.Type()})"
 print(json.dumps(out))
 '''
 
@@ -134,6 +137,7 @@ def bench_official(ws: WireServer, calls: int, warmup: int) -> dict | str:
         assert data[kind]["active_state"] == ARM_STATE.active_state
         out[kind] = summary(data[kind]["latencies"])
     out["errors"] = data["errors"]
+    out["protobuf"] = data["protobuf"]
     return out
 
 
@@ -146,7 +150,11 @@ def main(argv: list[str] | None = None) -> int:
     import logging
 
     logging.disable(logging.WARNING)
-    print(f"Kortex wire benchmark  (python {sys.version.split()[0]}, {os.cpu_count()} CPUs)")
+    import google.protobuf
+    from google.protobuf.internal import api_implementation
+
+    print(f"Kortex wire benchmark  (python {sys.version.split()[0]}, {os.cpu_count()} CPUs, "
+          f"protobuf {google.protobuf.__version__} ({api_implementation.Type()}))")
     print("\n1. codec: encode + TCP framing + reader + decode")
     for label, rate in bench_codec(args.codec_frames).items():
         print(f"   {label:<32s} {rate:>10,.0f} frames/s  ({1e6 / rate:.1f} us/frame)")
@@ -169,6 +177,7 @@ def main(argv: list[str] | None = None) -> int:
             o, r = rows[f"ours {kind}"], rows[f"official {kind}"]
             print(f"   {kind}: p50 {o['p50'] / r['p50']:.2f}   p99 {o['p99'] / r['p99']:.2f}   "
                   f"mean {o['mean'] / r['mean']:.2f}")
+        print(f"   (official client ran with {official['protobuf']})")
         if official["errors"]:
             print(f"   official client reported errors: {official['errors']}")
     else:

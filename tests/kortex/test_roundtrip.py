@@ -150,11 +150,11 @@ def test_session_inactivity_timeout(ws):
 
 def test_session_timeout_by_watchdog_thread_and_keepalive_prevents_it(ws):
     ws.sessions.start_watchdog(0.01)
-    idle = ws.login("tcp", keepalive_interval=3600.0, session_inactivity_timeout_ms=250)
-    alive = ws.login("tcp", session_inactivity_timeout_ms=250)
+    idle = ws.login("tcp", keepalive_interval=3600.0, session_inactivity_timeout_ms=500)
+    alive = ws.login("tcp", session_inactivity_timeout_ms=500)
     try:
-        assert wait_for(lambda: ws.sessions.get(idle.router.session_id) is None, timeout=2.0)
-        time.sleep(0.4)
+        assert wait_for(lambda: ws.sessions.get(idle.router.session_id) is None, timeout=3.0)
+        time.sleep(0.6)
         assert ws.sessions.get(alive.router.session_id) is not None
         assert alive.router.call(GET_ARM_STATE, response_type=Base_pb2.ArmStateInformation) == ARM_STATE
     finally:
