@@ -1,0 +1,130 @@
+"""`neucf bringup`: passes against an emulator (dry run); fails with clear reasons against a closed port,
+wrong credentials, an arm in fault and a stopped emulator. Only 127.0.0.1 is contacted."""
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import socket
+
+import pytest
+
+from kortex_emulator.emulator import Emulator, loopback_config
+from neucf_hw.cli.bringup import add_arguments, run_bringup
+
+ALL_CHECKS = ["url", "calibration", "tcp", "session", "udp", "product", "arm_state", "servoing", "limits", "home",
+              "square", "stop", "camera", "beacons"]
+
+
+def closed_port() -> int:
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+def run_json(*args, **kwargs) -> tuple[int, dict[str, dict]]:
+    buf = io.StringIO()
+    code = run_bringup(*args, as_json=True, out=buf, **kwargs)
+    results = json.loads(buf.getvalue())
+    assert [r["name"] for r in results] == ALL_CHECKS
+    return code, {r["name"]: r for r in results}
+
+
+@pytest.fixture
+def emulator():
+    emu = Emulator(loopback_config(lockstep=False, scene_port=None)).start()
+    yield emu
+    emu.stop()
+
+
+def test_dry_run_passes_everything() -> None:
+    code, results = run_json(None, dry_run=True)
+    failed = {k: r["detail"] for k, r in results.items() if r["status"] != "pass"}
+    assert code == 0 and not failed, failed
+    assert "Gen3-lite" in results["product"]["detail"]
+    assert max(results["square"]["data"]["corner_errors_cm"]) < 0.2
+    assert results["square"]["data"]["peak_speed_cm_s"] <= 3.3
+    assert results["stop"]["data"]["stop_s"] < 1.0
+    assert results["camera"]["data"]["size"] == [1920, 1080]
+    assert [b["kind"] for b in results["beacons"]["data"]["beacons"]] == ["TARGET"]
+    x, y = results["beacons"]["data"]["beacons"][0]["table_cm"]
+    assert abs(x - 27.0) < 1.0 and abs(y - 35.0) < 1.0
+
+
+def test_text_output_one_line_per_check_and_nonzero_exit() -> None:
+    buf = io.StringIO()
+    code = run_bringup(f"kortex://admin:admin@127.0.0.1:{closed_port()}?udp_port=0", out=buf)
+    lines = buf.getvalue().splitlines()
+    assert code == 1
+    assert [line.split()[1] for line in lines[:-1]] == ALL_CHECKS
+    assert lines[2].startswith("FAIL  tcp") and "Connection refused" in lines[2]
+    assert lines[3].startswith("SKIP  session") and "needs tcp" in lines[3]
+    assert lines[-1].startswith("FAILED: 1 passed, 1 failed")
+
+
+def test_wrong_host_closed_port() -> None:
+    code, r = run_json(f"kortex://admin:admin@127.0.0.1:{closed_port()}")
+    assert code == 1
+    assert r["url"]["status"] == "pass"
+    assert r["tcp"]["status"] == "fail" and "cannot connect to 127.0.0.1" in r["tcp"]["detail"]
+    assert all(r[k]["status"] == "skip" for k in ALL_CHECKS[3:])
+
+
+def test_stopped_emulator() -> None:
+    emu = Emulator(loopback_config(lockstep=False, scene_port=None)).start()
+    url = emu.url
+    emu.stop()
+    code, r = run_json(url)
+    assert code == 1 and r["tcp"]["status"] == "fail"
+    assert "refused" in r["tcp"]["detail"].lower()
+
+
+def test_wrong_credentials(emulator) -> None:
+    code, r = run_json(emulator.url.replace("admin:admin", "admin:nope"))
+    assert code == 1
+    assert r["tcp"]["status"] == "pass"
+    assert r["session"]["status"] == "fail"
+    assert "INVALID_PASSWORD" in r["session"]["detail"] and "password" in r["session"]["detail"]
+    assert r["product"]["status"] == "skip" and "needs session" in r["product"]["detail"]
+
+
+def test_arm_in_fault(emulator) -> None:
+    with emulator.core.lock:
+        emulator.core.arm.estop()
+    code, r = run_json(emulator.url)
+    assert code == 1
+    assert [k for k, v in r.items() if v["status"] == "pass"] == ["url", "tcp", "session", "udp", "product",
+                                                                   "servoing", "limits"]
+    assert r["arm_state"]["status"] == "fail" and "in fault" in r["arm_state"]["detail"]
+    assert "clear" in r["arm_state"]["detail"]
+    assert r["home"]["status"] == "skip" and "arm_state" in r["home"]["detail"]
+    assert emulator.core.arm.in_fault  # bring-up reports a fault, it does not clear it
+
+
+def test_bad_url_and_missing_calibration(tmp_path) -> None:
+    code, r = run_json("kortex://admin:admin@127.0.0.1?colour=red")
+    assert code == 1 and r["url"]["status"] == "fail" and "unknown option 'colour'" in r["url"]["detail"]
+    code, r = run_json(f"kortex://admin:admin@127.0.0.1:{closed_port()}", calib=str(tmp_path / "none.yaml"))
+    assert r["calibration"]["status"] == "fail" and "cannot read" in r["calibration"]["detail"]
+
+
+def test_real_arm_without_calibration_skips_table_motions(emulator) -> None:
+    """Not a dry run and no --calib: Home runs, motions in the table frame are skipped with the reason."""
+    code, r = run_json(emulator.url)
+    assert code == 0, {k: v["detail"] for k, v in r.items() if v["status"] == "fail"}
+    assert r["home"]["status"] == "pass"
+    assert r["square"]["status"] == "skip" and "--calib" in r["square"]["detail"]
+    assert r["camera"]["status"] == "skip"
+
+
+def test_subcommand_arguments() -> None:
+    parser = argparse.ArgumentParser(prog="neucf")
+    add_arguments(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["bringup", "--arm", "kortex://127.0.0.1", "--camera", "file:///x.png", "--calib",
+                              "c.yaml", "--json"])
+    assert (args.arm, args.camera, args.calib, args.json, args.dry_run) == ("kortex://127.0.0.1", "file:///x.png",
+                                                                            "c.yaml", True, False)
+    assert callable(args.func)
+    assert parser.parse_args(["bringup", "--dry-run"]).dry_run
