@@ -28,7 +28,9 @@ camera:
   focal_px: 1400.0
   center_cm: [26.004999814916037, 23.498078792974777, 100.00058456701659]
 table_to_base:
+  # kortex_emulator's default placement: W +y along base +x, bottom edge 8.5 cm in front of the
+  # base, table centre line on the base x axis, tool plane at the base's height
   matrix:
-  - [0.0, 0.01, 0.14]
+  - [0.0, 0.01, 0.085]
   - [0.01, 0.0, -0.26]
-  plane_z_m: 0.05
+  plane_z_m: 0.0

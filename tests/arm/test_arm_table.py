@@ -71,8 +71,11 @@ def test_load_example_calibration() -> None:
     if not path.is_file():
         pytest.skip("calib/example.yaml is absent")
     t = load_table_frame(path)
-    assert t.plane_z_m == pytest.approx(0.05)
-    assert t.to_base(0, 0)[:2] == pytest.approx((0.14, -0.26))
+    from kortex_emulator.robot.planar import DEFAULT_TABLE
+
+    # the example calibration is the emulator's default camera and table placement
+    assert t.plane_z_m == pytest.approx(DEFAULT_TABLE.plane_z)
+    assert t.matrix == pytest.approx(DEFAULT_TABLE.matrix)
 
 
 def test_load_errors(tmp_path) -> None:
