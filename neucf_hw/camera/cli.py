@@ -75,11 +75,17 @@ def calibrate(source: str | None = None, image: str | Path | None = None, corner
     """Calibrate from one frame (of a source URL or an image file); write out and an annotated PNG."""
     if (source is None) == (image is None):
         raise ValueError("give exactly one of source (a URL) or image (a file)")
-    if (corners is None) == (not auto):
-        raise ValueError("give either corners ('u,v;u,v;u,v[;u,v]') or auto=True")
+    if corners is None and not auto:
+        raise ValueError("give corners ('u,v;u,v;u,v[;u,v]'), auto=True, or both (automatic, confirmed by yours)")
     frame = read_one(source if source is not None else str(image))
     img = frame.image
-    c = parse_corners(corners) if corners is not None else find_table_corners(img)
+    note = ""
+    if corners is not None and auto:
+        c, note = confirm_corners(find_table_corners(img), parse_corners(corners))
+    else:
+        c = parse_corners(corners) if corners is not None else find_table_corners(img)
+    if source is not None and source.startswith("emulator://") and focal_px is None and camera_height_cm is None:
+        focal_px, camera_height_cm = _emulator_camera(source)
     out_p = Path(out)
     cal = calibrate_from_corners(c, table, (img.shape[1], img.shape[0]),
                                  source=source if source is not None else str(image),
@@ -87,7 +93,45 @@ def calibrate(source: str | None = None, image: str | Path | None = None, corner
     save_calibration(cal, out_p)
     png = out_p.with_suffix(".png")
     cv2.imwrite(str(png), draw_calibration(img, cal))
-    return summary(cal) + f"\nwrote {out_p} and {png}"
+    return summary(cal) + note + f"\nwrote {out_p} and {png}"
+
+
+CONFIRM_TOLERANCE_PX = 10.0
+
+
+def confirm_corners(found: np.ndarray, given: np.ndarray, tolerance_px: float = CONFIRM_TOLERANCE_PX
+                    ) -> tuple[np.ndarray, str]:
+    """Automatic corners confirmed by the user's rough clicks: the found (sub-pixel) ones are used
+    when every given corner lies within ``tolerance_px`` of them; otherwise it is an error."""
+    found = np.asarray(found, dtype=float)
+    given = np.asarray(given, dtype=float)
+    n = len(given)
+    if n not in (3, 4):
+        raise ValueError(f"give 3 or 4 corners to confirm the automatic ones, got {n}")
+    diff = np.linalg.norm(found[:n] - given, axis=1)
+    names = ("bottom-right", "bottom-left", "top-left", "top-right")
+    worst = int(np.argmax(diff))
+    if diff[worst] > tolerance_px:
+        raise ValueError(f"automatic {names[worst]} corner ({found[worst][0]:.1f}, {found[worst][1]:.1f}) px is "
+                         f"{diff[worst]:.1f} px from yours ({given[worst][0]:.1f}, {given[worst][1]:.1f}); "
+                         f"check the corner order or give corners only")
+    note = f"\nautomatic corners confirmed: within {diff.max():.1f} px of yours (tolerance {tolerance_px:g} px)"
+    return found[:n], note
+
+
+def _emulator_camera(source: str) -> tuple[float | None, float | None]:
+    """The virtual camera's focal length and height, so its calibration corrects parallax."""
+    try:
+        import grpc
+
+        from ..pb import neucf_scene_pb2 as pb, neucf_scene_pb2_grpc as pbg
+
+        target = source.split("://", 1)[1].split("?", 1)[0]
+        with grpc.insecure_channel(target) as channel:
+            info = pbg.SceneStub(channel).GetCameraInfo(pb.Empty(), timeout=5.0)
+        return (info.focal_px or None), (info.camera_height_cm or None)
+    except Exception:  # an older emulator: calibrate without parallax correction
+        return None, None
 
 
 def detect(image: str | Path, calib: str | Path | Calibration, as_json: bool = False,
@@ -197,9 +241,9 @@ def add_arguments(subparsers: Any) -> None:
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--source", help="frame source URL (v4l2:///dev/video0, file:///..., emulator://...)")
     src.add_argument("--image", help="image file")
-    how = p.add_mutually_exclusive_group(required=True)
-    how.add_argument("--corners", help="'u,v;u,v;u,v[;u,v]': bottom-right (W origin), bottom-left, top-left[, top-right]")
-    how.add_argument("--auto", action="store_true", help="find the table corners automatically")
+    p.add_argument("--corners", help="'u,v;u,v;u,v[;u,v]': bottom-right (W origin), bottom-left, top-left[, top-right]; "
+                                     "with --auto: rough corners that confirm the automatic ones")
+    p.add_argument("--auto", action="store_true", help="find the table corners automatically")
     p.add_argument("--table", type=_table, default=(52.0, 47.0), help="table size WxH cm (default 52x47)")
     p.add_argument("--out", type=Path, default=Path("calib/default.yaml"), help="output .yaml or .json")
     p.add_argument("--focal-px", type=float, help="camera focal length in pixels (enables parallax correction)")

@@ -73,6 +73,13 @@ def bench_lockstep(seconds: float = 10.0) -> None:
         emu.core.clock.advance(seconds)
         wall = time.perf_counter() - t0
         print(f"lockstep, one twist running, physics only (in-process advance): real-time factor {seconds / wall:.1f}x")
+        twist.twist.linear_x, twist.twist.linear_y = -twist.twist.linear_x, -twist.twist.linear_y
+        router.call(uid("Base.SendTwistCommand"), twist)
+        t0 = time.perf_counter()
+        for _ in range(int(seconds / 0.5)):
+            scene.Advance(spb.AdvanceRequest(seconds=0.5))
+        wall = time.perf_counter() - t0
+        print(f"lockstep, one twist running, Advance(0.5 s) over gRPC: real-time factor {seconds / wall:.1f}x")
         session.close()
         router.close()
 
