@@ -44,8 +44,10 @@ class TableFrame:
             raise TableFrameError(
                 f"table_to_base.matrix must map cm to m without stretching (singular values {sv[0]:.5f}, "
                 f"{sv[1]:.5f}; expected 0.01 each within 5%)")
-        if not math.isfinite(self.plane_z_m) or abs(self.plane_z_m) > 1.0:
-            raise TableFrameError(f"table_to_base.plane_z_m {self.plane_z_m} must be a finite height within 1 m")
+        if np.any(np.abs(m[:, 2]) > 3.0):
+            raise TableFrameError(f"table_to_base.matrix translation {m[:, 2].tolist()} m is beyond 3 m")
+        if not math.isfinite(self.plane_z_m) or abs(self.plane_z_m) > 2.0:
+            raise TableFrameError(f"table_to_base.plane_z_m {self.plane_z_m} must be a finite height within 2 m")
         object.__setattr__(self, "matrix", m)
 
     # velocity maps use only the linear part
@@ -64,6 +66,12 @@ class TableFrame:
     def velocity_to_table(self, vx_m_s: float, vy_m_s: float) -> tuple[float, float]:
         vx, vy = np.linalg.solve(self.matrix[:, :2], np.array([vx_m_s, vy_m_s]))
         return float(vx), float(vy)
+
+    def apply(self, table_cm) -> np.ndarray:
+        """Nx2 W points (cm) -> Nx3 base points (m) on the plane."""
+        pts = np.atleast_2d(np.asarray(table_cm, dtype=float))
+        xy = pts @ self.matrix[:, :2].T + self.matrix[:, 2]
+        return np.column_stack([xy, np.full(len(xy), self.plane_z_m)])
 
     def pose(self, x_cm: float, y_cm: float) -> tuple[float, ...]:
         return (*self.to_base(x_cm, y_cm), *self.tool_theta_deg)

@@ -29,6 +29,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from ..arm.table import TableFrame
 from .errors import CalibrationError
 
 CORNER_ORDER = ("bottom_right", "bottom_left", "top_left", "top_right")
@@ -129,16 +130,8 @@ def parallax_correct(table_pts: Any, camera_center_cm: Sequence[float], height_c
     return np.array([cx, cy]) + (p - [cx, cy]) * k
 
 
-@dataclass(frozen=True)
-class TableToBase:
-    """W (cm) -> robot base frame (m) for the plane the end-effector moves in."""
-
-    matrix: np.ndarray  # 2x3: [X, Y] (m) = matrix @ [x_cm, y_cm, 1]
-    plane_z_m: float
-
-    def apply(self, table_cm: Any) -> np.ndarray:
-        xy = apply_affine(self.matrix, table_cm)
-        return np.column_stack([xy, np.full(len(xy), self.plane_z_m)])
+# The W -> base block is the arm driver's TableFrame: one type for one concept.
+TableToBase = TableFrame
 
 
 @dataclass(frozen=True)
