@@ -89,37 +89,27 @@ def request(uid: int, session_id: int, message_id: int, payload: bytes | PbMessa
     )
 
 
-def response(req: HeaderFields, session_id: int, payload: bytes | PbMessage = b"") -> bytes:
-    """A response echoing the request's message id, service, function and device."""
-    return encode(
-        HeaderFields(
-            frame_type=FrameType.RESPONSE,
-            session_id=session_id,
-            message_id=req.message_id,
-            service_id=req.service_id,
-            function_id=req.function_id,
-            device_id=req.device_id,
-        ),
-        payload,
+def _reply_header(req: HeaderFields, session_id: int, error_code: int = 0, sub_code: int = 0) -> HeaderFields:
+    """A response header echoing the request's message id, service, function and device."""
+    return HeaderFields(
+        frame_type=FrameType.RESPONSE,
+        session_id=session_id,
+        message_id=req.message_id,
+        service_id=req.service_id,
+        function_id=req.function_id,
+        device_id=req.device_id,
+        error_code=error_code & 0xF,
+        error_sub_code=sub_code & 0xFFF,
     )
+
+
+def response(req: HeaderFields, session_id: int, payload: bytes | PbMessage = b"") -> bytes:
+    return encode(_reply_header(req, session_id), payload)
 
 
 def error_response(req: HeaderFields, session_id: int, error_code: int, sub_code: int, text: str) -> bytes:
     """An error response as the arm sends it: codes in frame_info and an ``Error`` payload."""
-    err = error_payload(error_code, sub_code, text)
-    return encode(
-        HeaderFields(
-            frame_type=FrameType.RESPONSE,
-            session_id=session_id,
-            message_id=req.message_id,
-            service_id=req.service_id,
-            function_id=req.function_id,
-            device_id=req.device_id,
-            error_code=error_code & 0xF,
-            error_sub_code=sub_code & 0xFFF,
-        ),
-        err,
-    )
+    return encode(_reply_header(req, session_id, error_code, sub_code), error_payload(error_code, sub_code, text))
 
 
 def error_payload(error_code: int, sub_code: int, text: str) -> PbMessage:
