@@ -46,6 +46,13 @@ def min_jerk(tau: float) -> tuple[float, float]:
     return 10 * tau**3 - 15 * tau**4 + 6 * tau**5, 30 * tau**2 - 60 * tau**3 + 30 * tau**4
 
 
+def report(name: str, log: "SpeedLog", end_error_cm: float, **extra: float) -> None:
+    """Measured numbers, shown with ``pytest -s``."""
+    more = "".join(f", {k} {v:.2f}" for k, v in extra.items())
+    print(f"\n{name}: end error {end_error_cm * 10:.3f} mm, peak speed {log.max_twist_speed:.3f} cm/s (twist), "
+          f"{log.max_diff_speed:.3f} cm/s (positions){more}")
+
+
 class SpeedLog:
     """Tool speed from feedback: the measured twist, and finite differences of positions."""
 
@@ -307,9 +314,11 @@ class DriverContract:
         arm.move_to(*target, speed_cm_s=speed, wait=False)
         assert rig.run_motion(arm, max_s=30.0, dt=0.005, on_step=lambda fb: log.add(fb, rig.now())).ok
         fb = rig.settle(arm)
+        off_line = max(abs(s.position_cm[0] - start[0]) for s in log.samples)
+        report("straight 20 cm, move_to", log, dist(fb.position_cm, target), off_line_mm=off_line * 10)
         assert dist(fb.position_cm, target) < TOL_CM
         assert log.max_twist_speed <= SPEED_LIMIT + SPEED_TOL and log.max_diff_speed <= SPEED_LIMIT + SPEED_TOL
-        assert max(abs(s.position_cm[0] - start[0]) for s in log.samples) < TOL_CM  # straight
+        assert off_line < TOL_CM  # straight
 
     def test_tracking_straight_20cm_streamed(self, rig: Rig, arm, streamed_twist) -> None:
         length = 20.0 * self.scale
@@ -323,6 +332,8 @@ class DriverContract:
                     (ds / duration * (target[0] - start[0]) if t < duration else 0.0, 0.0))
 
         log = self._stream_track(rig, arm, ref, duration, target)
+        report("straight 20 cm, streamed 40 Hz", log, dist(log.samples[-1].position_cm, target),
+               off_line_mm=10 * max(abs(s.position_cm[1] - start[1]) for s in log.samples))
         assert log.max_twist_speed <= SPEED_LIMIT + SPEED_TOL and log.max_diff_speed <= SPEED_LIMIT + SPEED_TOL
         assert log.max_twist_speed > 0.8 * 1.875 * length / duration  # it did move at speed
         assert max(abs(s.position_cm[1] - start[1]) for s in log.samples) < TOL_CM
@@ -344,8 +355,10 @@ class DriverContract:
                     (-radius * w * math.sin(a), radius * w * math.cos(a)))
 
         log = self._stream_track(rig, arm, ref, duration, start)
-        assert log.max_twist_speed <= SPEED_LIMIT + SPEED_TOL and log.max_diff_speed <= SPEED_LIMIT + SPEED_TOL
         radial = max(abs(dist(s.position_cm, CENTRE) - radius) for s in log.samples)
+        report("circle 10 cm diameter, streamed 40 Hz", log, dist(log.samples[-1].position_cm, start),
+               radial_mm=radial * 10)
+        assert log.max_twist_speed <= SPEED_LIMIT + SPEED_TOL and log.max_diff_speed <= SPEED_LIMIT + SPEED_TOL
         assert radial < 0.7, radial  # stays within 7 mm of the circle (measured: 5.7 mm, gain 4 /s)
         angles = [math.atan2(s.position_cm[1] - CENTRE[1], s.position_cm[0] - CENTRE[0]) for s in log.samples]
         swept = sum((b - a + math.pi) % (2 * math.pi) - math.pi for a, b in zip(angles, angles[1:]))
@@ -361,9 +374,11 @@ class DriverContract:
         arm.follow_path(points, speed_cm_s=self.speed, blending_radius_cm=0.5 * self.scale, wait=False)
         assert rig.run_motion(arm, max_s=60.0, dt=0.01, on_step=lambda fb: log.add(fb, rig.now())).ok
         fb = rig.settle(arm)
+        radial = max(abs(dist(s.position_cm, CENTRE) - radius) for s in log.samples)
+        report("circle 10 cm diameter, follow_path 12 points", log, dist(fb.position_cm, points[-1]),
+               radial_mm=radial * 10)
         assert dist(fb.position_cm, points[-1]) < TOL_CM
         assert log.max_twist_speed <= SPEED_LIMIT + SPEED_TOL and log.max_diff_speed <= SPEED_LIMIT + SPEED_TOL
-        radial = max(abs(dist(s.position_cm, CENTRE) - radius) for s in log.samples)
         assert radial < 0.3, radial
 
 
