@@ -494,7 +494,8 @@ class TwistGenerator:
             frac = np.abs(dv[sl]) / n if n > 1e-12 else np.ones(3)
             amax[sl] = np.maximum(a * frac, 1e-3 * a)
             jmax[sl] = np.maximum(j * frac, 1e-3 * j)
-        self.inp.current_acceleration = [0.0] * 6
+        # keep the current acceleration: a stream of changing twists (40 Hz) must not restart
+        # from zero acceleration each time, or the arm accelerates far below its limit
         self.inp.max_acceleration = amax.tolist()
         self.inp.max_jerk = jmax.tolist()
         self.inp.target_velocity = self.target.tolist()

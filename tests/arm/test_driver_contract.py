@@ -382,24 +382,6 @@ class DriverContract:
         assert radial < 0.3, radial
 
 
-EMULATOR_TWIST_BUG = ("kortex_emulator TwistGenerator.set_target resets current_acceleration to 0 on every new "
-                      "twist, so a 40 Hz stream of changing twists accelerates far below the limit (~6 cm/s^2)")
-
-
-def _keep_twist_acceleration(monkeypatch) -> None:
-    """Test-only workaround for EMULATOR_TWIST_BUG: carry the acceleration over a new target."""
-    from kortex_emulator.robot import motion
-
-    original = motion.TwistGenerator.set_target
-
-    def set_target(self, twist):
-        acceleration = list(self.inp.current_acceleration)
-        original(self, twist)
-        self.inp.current_acceleration = acceleration
-
-    monkeypatch.setattr(motion.TwistGenerator, "set_target", set_target)
-
-
 class TestEmulator(DriverContract):
     @pytest.fixture(scope="class")
     @classmethod
@@ -409,13 +391,12 @@ class TestEmulator(DriverContract):
         r.close()
 
     @pytest.fixture
-    def streamed_twist(self, monkeypatch) -> None:
-        _keep_twist_acceleration(monkeypatch)
+    def streamed_twist(self) -> None:
+        return None
 
-    @pytest.mark.xfail(strict=True, reason=EMULATOR_TWIST_BUG)
     def test_streamed_twist_accelerates_near_the_limit(self, rig: Rig, arm) -> None:
-        """Unpatched emulator: a ramp of twists at 40 Hz (50 cm/s^2 asked) must reach 10 cm/s in 0.4 s.
-        Strict xfail: when the emulator is fixed this fails; then drop the workaround above."""
+        """A ramp of twists at 40 Hz (50 cm/s^2 asked) must reach 10 cm/s in 0.4 s: a new twist keeps
+        the acceleration the arm already has."""
         assert rig.go_to(arm, CENTRE[0] + 10, CENTRE[1], speed_cm_s=self.speed).ok
         for k in range(1, 17):
             arm.set_velocity(-min(1.25 * k, 12.0), 0.0)
