@@ -1,0 +1,60 @@
+"""`kortex-emulator` as a process: serves, logs what it serves, stops cleanly on SIGTERM."""
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from neucf_hw.kortex.router import Router
+from neucf_hw.kortex.session import SessionManager
+from neucf_hw.kortex.transport import TcpTransport
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _start(*args: str) -> subprocess.Popen:
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    return subprocess.Popen([sys.executable, "-m", "kortex_emulator", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, env=env)
+
+
+def test_serves_and_stops_on_sigterm():
+    proc = _start("--port", "0", "--udp-port", "0", "--scene-port", "0", "--lockstep")
+    try:
+        port = None
+        deadline = time.monotonic() + 30
+        lines = []
+        while time.monotonic() < deadline and port is None:
+            line = proc.stdout.readline()
+            lines.append(line)
+            m = re.search(r"serving kortex://admin:admin@127\.0\.0\.1:(\d+)", line)
+            if m:
+                port = int(m.group(1))
+        assert port, "".join(lines)
+        router = Router(TcpTransport("127.0.0.1", port))
+        session = SessionManager(router)
+        assert session.create("admin", "admin") != 0
+        session.close()
+        router.close()
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=10) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
+def test_bad_configuration_is_refused_with_a_message(tmp_path):
+    cfg = tmp_path / "emu.yaml"
+    cfg.write_text("speed_limit: 0.5\n")
+    proc = _start("--config", str(cfg))
+    out, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 2
+    assert "speed_limit 0.5" in out and "0.25" in out
+    cfg.write_text("colour: blue\n")
+    proc = _start("--config", str(cfg))
+    out, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 2 and "unknown setting" in out
