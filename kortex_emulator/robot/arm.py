@@ -89,7 +89,7 @@ class RobotConfig:
     controller_omega: float = 60.0  # rad/s, PD bandwidth of the joint controller
     #: Online references (twists, joint speeds, low-level commands, stops) are recomputed every
     #: this many physics steps (4: 250 Hz) and held in between; 1 = every step.
-    online_control_steps: int = 4
+    online_control_steps: int = 8
 
 
 @dataclass(frozen=True)
@@ -115,6 +115,7 @@ class ArmSim:
 
     SETTLE_Q = 1e-8
     SETTLE_QD = 1e-7
+    TORQUE_STRIDE = 8  # fast path: torques checked every this many steps of a plan
 
     def __init__(self, config: RobotConfig | None = None) -> None:
         self.config = cfg = config if config is not None else RobotConfig()
@@ -138,8 +139,10 @@ class ArmSim:
             q0 = self._joint_target(cfg.start_joints_deg)
         self.dyn = JointDynamics(self.model, q0, self.dt, cfg.controller_omega)
         self.dyn.set_speed_limits(np.minimum(self.dyn.vmax, qd_max))
-        self.q_ref = q0.copy()
-        self.qd_ref = np.zeros(6)
+        #: Reference state [q, qd] (q_ref, qd_ref are views), compared with the physics state.
+        self._x_ref = np.concatenate([q0, np.zeros(6)])
+        self.q_ref = self._x_ref[:6]
+        self.qd_ref = self._x_ref[6:]
         self.qdd_ref = np.zeros(6)
         self._lock = threading.RLock()
         self._listeners: list[Callable[[MotionEvent], None]] = []
@@ -156,10 +159,18 @@ class ArmSim:
         self._ctl_dt = self._ctl_steps * self.dt
         self._ctl_lim = replace(self.lim, dt=self._ctl_dt)
         self._online_dqd = 4.0 * qdd_max * self._ctl_dt  # bound on online reference accelerations
-        self._tick = 0
+        self._tick = 0  # steps done in the current online control block
+        self._blk_len = self._ctl_steps
+        self._blk_w = np.zeros((3, 6))  # rows: scratch (q), block start velocity, its change
+        self._blk_qd0 = self._blk_w[1]  # reference velocity at the block start
+        self._blk_dqd = self._blk_w[2]  # its change over the block
         self._zero = np.zeros(6)
         # Worst-case braking distance from full joint speed (used as a cheap pre-test).
-        self._brake_margin = (qd_max**2 / (2 * qdd_max) + qd_max * (self._brake_time + self._ctl_dt) + 2e-3)
+        margin = qd_max**2 / (2 * qdd_max) + qd_max * (self._brake_time + self._ctl_dt) + 2e-3
+        self._near_lo = (self.lim.q_lower + margin).tolist()
+        self._near_hi = (self.lim.q_upper - margin).tolist()
+        self._inv_qd_max = (1.0 / qd_max).tolist()
+        self._inv_online_dqd = (1.0 / self._online_dqd).tolist()
 
     # -- properties --------------------------------------------------------------------------
     @property
@@ -244,7 +255,12 @@ class ArmSim:
 
     # -- simulation --------------------------------------------------------------------------
     def step(self, n: int = 1) -> None:
-        """Advance ``n`` physics steps (n * physics_dt seconds)."""
+        """Advance ``n`` physics steps (n * physics_dt seconds).
+
+        Fast path: while the state tracks its reference exactly (see :mod:`.dynamics`), a run of
+        steps along a precomputed plan, or the rest of an online control block, is one jump to its
+        end state; otherwise every step is simulated.
+        """
         if n < 0:
             raise ValueError(f"n must be >= 0, got {n}")
         with self._lock:
@@ -262,12 +278,9 @@ class ArmSim:
                     i += 1
                     continue
                 if type(gen) is PlannedMotion:
-                    # Tight loop over the precomputed reference.
                     k = gen.k
                     m = min(n - i, gen.n - k)
-                    qn, qdn, qdd, step = gen.q_now, gen.qd_now, gen.qdd, dyn.step
-                    for j in range(k, k + m):
-                        step(qn[j], qdn[j], qdd[j])
+                    self._follow_plan(gen, k, m)
                     gen.k = k + m
                     self._steps += m
                     i += m
@@ -280,36 +293,92 @@ class ArmSim:
                         qdd_ref[:] = 0.0
                         self._finish()
                     continue
-                # Online generator: a new joint velocity every control period.
+                # Online generator: a new joint velocity every control block; the reference
+                # velocity ramps linearly to it over the block.
                 if self._tick == 0:
                     qd_next = self._online_update(gen)
-                    np.subtract(qd_next, qd_ref, out=qdd_ref)
-                    qdd_ref /= self.dt
-                    dyn.step(q_ref, qd_ref, qdd_ref)
-                    qd_ref[:] = qd_next
-                    qdd_ref[:] = 0.0
-                    self._tick = 0 if self._gen is not gen else (1 % self._ctl_steps)
-                else:
-                    dyn.step(q_ref, qd_ref, zero)
-                    self._tick = (self._tick + 1) % self._ctl_steps
-                q_ref += self.dt * qd_ref
-                self._steps += 1
-                i += 1
+                    # A generator that ended or was replaced (abort -> stop) moves in one step.
+                    self._blk_len = self._ctl_steps if self._gen is gen else 1
+                    self._blk_qd0[:] = qd_ref
+                    np.subtract(qd_next, qd_ref, out=self._blk_dqd)
+                    np.multiply(self._blk_dqd, 1.0 / (self._blk_len * self.dt), out=qdd_ref)
+                m = min(n - i, self._blk_len - self._tick)
+                self._follow_block(m)
+                self._steps += m
+                i += m
+                if self._tick >= self._blk_len:
+                    self._tick = 0
+
+    def _follow_plan(self, gen: PlannedMotion, k: int, m: int) -> None:
+        """Physics for steps k .. k+m-1 of a planned motion."""
+        dyn = self.dyn
+        qn, qdn, qdd = gen.q_now, gen.qd_now, gen.qdd
+        if dyn.on_reference(qn[k], qdn[k]):
+            last = k + m - 1
+            tau = dyn.reference_torque(qn[last], qdn[last], qdd[last])
+            j = last - self.TORQUE_STRIDE
+            while tau is not None and j >= k:
+                if dyn.reference_torque(qn[j], qdn[j], qdd[j]) is None:
+                    tau = None
+                j -= self.TORQUE_STRIDE
+            if tau is not None:
+                dyn.jump(gen.q[last], gen.qd[last], tau)
+                return
+        step = dyn.step
+        for j in range(k, k + m):
+            step(qn[j], qdn[j], qdd[j])
+
+    def _follow_block(self, m: int) -> None:
+        """Reference and physics for the next ``m`` steps of the current online block: after step
+        j of the block the reference velocity is qd0 + (j / L) dqd, and q integrates it."""
+        dyn, dt, L, t0 = self.dyn, self.dt, self._blk_len, self._tick
+        q_ref, qd_ref, qdd_ref = self.q_ref, self.qd_ref, self.qdd_ref
+        self._tick = t0 + m
+        if dyn.on_reference(q_ref, qd_ref):
+            # End state and the state before the last step, as rows of C @ [q_ref; qd0; dqd].
+            w = self._blk_w
+            w[0] = q_ref
+            s = dt * (m * t0 + 0.5 * m * (m + 1)) / L
+            c_end = (t0 + m) / L
+            r = np.array([[1.0, dt * m, s], [0.0, 1.0, c_end],
+                          [1.0, dt * (m - 1), s - dt * c_end], [0.0, 1.0, c_end - 1.0 / L]]) @ w
+            tau = dyn.reference_torque(r[2], r[3], qdd_ref)
+            if tau is not None:
+                dyn.jump(r[0], r[1], tau)
+                self._x_ref[:] = dyn.x  # bit-identical reference and state
+                return
+        qd0, dqd = self._blk_qd0, self._blk_dqd
+        for j in range(t0 + 1, t0 + m + 1):
+            dyn.step(q_ref, qd_ref, qdd_ref)
+            np.multiply(dqd, j / L, out=qd_ref)
+            qd_ref += qd0
+            q_ref += dt * qd_ref
 
     def _online_update(self, gen) -> np.ndarray:
-        """Next reference joint velocity of an online generator, after the governors."""
+        """Next reference joint velocity of an online generator, after the governors.
+
+        Hot path (once per control block): reductions over 6-vectors run on Python lists, which
+        is cheaper than numpy's per-call overhead at this size.
+        """
         lim = self.lim
-        qd = gen.qd_next(self.q_ref)
+        q_ref, qd_ref = self.q_ref, self.qd_ref
+        qd = gen.qd_next(q_ref)
         scale = 1.0
         # Governor 1: joint speeds.
-        r = float(np.max(np.abs(qd) / lim.qd_max))
+        r = max([abs(a) * b for a, b in zip(qd.tolist(), self._inv_qd_max)])
         if r > 1.0:
             scale = 1.0 / r
             qd *= scale
-        # Governor 2: tool linear speed of the next reference steps.
-        lin = self.kin.jacobian(self.q_ref)[:3] @ qd
-        v = math.sqrt(float(lin @ lin))
+        # Governor 2: tool linear speed at the start and (predicted) end of the control block;
+        # within the block the reference velocity moves linearly from qd_ref to qd.
+        jac = gen.jac if gen.cartesian else self.kin.jacobian(q_ref)
+        vx, vy, vz = (jac[:3] @ qd).tolist()
+        v = math.sqrt(vx * vx + vy * vy + vz * vz)
         vmax = 0.98 * lim.lin_v
+        if v > 0.9 * vmax:
+            q_end = q_ref + (0.5 * self._ctl_dt) * (qd_ref + qd)
+            vx, vy, vz = (self.kin.jacobian(q_end)[:3] @ qd).tolist()
+            v = max(v, math.sqrt(vx * vx + vy * vy + vz * vz))
         if v > vmax:
             qd *= vmax / v
             scale *= vmax / v
@@ -317,37 +386,40 @@ class ArmSim:
             gen.commit(scale)
         # Bound the reference acceleration (keeps torques feasible); the speed limits still hold
         # since the old and the new velocity both satisfy them.
-        dqd = qd - self.qd_ref
-        big = float(np.max(np.abs(dqd) / self._online_dqd))
+        dqd = qd - qd_ref
+        big = max([abs(a) * b for a, b in zip(dqd.tolist(), self._inv_online_dqd)])
         if big > 1.0:
-            qd = self.qd_ref + dqd / big
-        if self._kind == "low_level":
+            qd = qd_ref + dqd / big
+        kind = self._kind
+        if kind == "low_level":
             gen.sync(qd)
             return qd
-        if self._kind != "stop" and self._near_limits(qd):
+        if kind != "stop" and self._near_limits():
             # Brake before a joint limit.
-            q = self.q_ref
+            q = q_ref
             dist = np.where(qd > 0, lim.q_upper - q, q - lim.q_lower)
             need = qd * qd / (2.0 * lim.qdd_max) + np.abs(qd) * (self._brake_time + self._ctl_dt) + 1e-3
             hit = (np.abs(qd) > 1e-9) & (dist < need)
             if hit.any():
                 self._abort_and_stop("CONTROL_JOINT_POSITION_LIMIT",
                                      f"joint(s) {np.nonzero(hit)[0].tolist()} at their limit")
-                return self.qd_ref.copy()
-        if self._kind != "stop":
-            if isinstance(gen, TwistGenerator) and float(gen.error[:3] @ gen.error[:3]) > 1e-4:
+                return qd_ref.copy()
+        if kind != "stop" and gen.cartesian:
+            ex, ey, ez = gen.error[:3].tolist()
+            if ex * ex + ey * ey + ez * ez > 1e-4:
                 self._abort_and_stop("CONTROL_OUTSIDE_WORKSPACE", "twist reached the workspace boundary")
-                return self.qd_ref.copy()
+                return qd_ref.copy()
         if gen.at_rest:
             self._finish()
             return np.zeros(6)
         return qd
 
-    def _near_limits(self, qd: np.ndarray) -> bool:
+    def _near_limits(self) -> bool:
         """Cheap pre-test: could any joint reach its limit within the worst-case braking distance?"""
-        margin = self._brake_margin
-        q = self.q_ref
-        return bool((q > self.lim.q_upper - margin).any() or (q < self.lim.q_lower + margin).any())
+        for a, lo, hi in zip(self.q_ref.tolist(), self._near_lo, self._near_hi):
+            if a < lo or a > hi:
+                return True
+        return False
 
     def _finish(self) -> None:
         mid = self._id

@@ -8,7 +8,10 @@ positions to the position limits (a joint that hits its limit stops).
 
 Because the reference generators in :mod:`.motion` produce references that obey the same discrete
 integration, a reference that starts on the state is tracked exactly (up to rounding) as long as
-no torque saturates.
+no torque saturates. The arm uses that for its fast path (:meth:`JointDynamics.jump`): when the
+state sits on the reference (within ``ON_REF_Q`` / ``ON_REF_QD``) and the torques along the
+segment stay below ``TAU_MARGIN`` of the effort limits, many steps collapse into one assignment of
+the segment's end state (the per-step loop would reach the same state up to rounding).
 """
 
 from __future__ import annotations
@@ -31,6 +34,14 @@ class JointDynamics:
     calls ABA every step (same result up to rounding; used by the tests).
     """
 
+    #: On-reference tolerances of the fast path (rad, rad/s): a full step from such an error moves
+    #: the state by less than this, so snapping it onto the reference changes nothing observable.
+    ON_REF_Q = 1e-9
+    ON_REF_QD = 1e-7
+    #: Fast-path torques must stay below this fraction of the effort limits (torques are checked
+    #: every few steps; between checks they change by far less than the remaining 10 %).
+    TAU_MARGIN = 0.9
+
     def __init__(self, model: pin.Model, q0: np.ndarray, dt: float = 1e-3, omega: float = 60.0,
                  always_aba: bool = False) -> None:
         if dt <= 0:
@@ -47,6 +58,7 @@ class JointDynamics:
         self.kp = omega * omega
         self.kd = 2.0 * omega
         self.effort = EFFORT_LIMITS_NM.copy()
+        self._tau_fast = (self.TAU_MARGIN * self.effort).tolist()
         self.lower = np.array([j.lower for j in JOINTS])
         self.upper = np.array([j.upper for j in JOINTS])
         self.vmax = np.array([j.velocity for j in JOINTS])
@@ -85,6 +97,31 @@ class JointDynamics:
         # Safety net (references keep within the limits): clamp positions and velocities.
         np.minimum(self.x, self._xmax, out=self.x)
         np.maximum(self.x, self._xmin, out=self.x)
+
+    def on_reference(self, q_now: np.ndarray, qd_now: np.ndarray) -> bool:
+        """True if the state sits on the reference (fast path allowed)."""
+        if self.always_aba:
+            return False
+        if self.q.tobytes() == q_now.tobytes() and self.qd.tobytes() == qd_now.tobytes():
+            return True  # the usual case after a jump: bit-identical, and cheap to test
+        return bool(np.abs(self.q - q_now).max() <= self.ON_REF_Q and np.abs(self.qd - qd_now).max() <= self.ON_REF_QD)
+
+    def reference_torque(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray | None:
+        """Torque of an exactly tracked reference step, or None if it comes near the effort limits."""
+        tau = pin.rnea(self.model, self.data, q, qd, qdd)
+        for t, lim in zip(tau.tolist(), self._tau_fast):
+            if abs(t) > lim:
+                return None
+        return tau.copy()
+
+    def jump(self, q_end: np.ndarray, qd_end: np.ndarray, tau: np.ndarray) -> None:
+        """Fast path: put the state at the end of an exactly tracked reference segment whose last
+        step needs the torque ``tau`` (from :meth:`reference_torque`)."""
+        self.q[:] = q_end
+        self.qd[:] = qd_end
+        np.minimum(self.x, self._xmax, out=self.x)
+        np.maximum(self.x, self._xmin, out=self.x)
+        self.tau = tau
 
     def halt(self) -> None:
         """Stop dead (emergency stop: brakes)."""

@@ -33,7 +33,11 @@ from ruckig import (
     Trajectory,
 )
 
+from scipy.linalg.lapack import dposv as _dposv
+
 from .kinematics import IKError, Kinematics
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 __all__ = [
     "MotionError",
@@ -198,7 +202,8 @@ def plan_joint_motion(
             raise MotionError(
                 "CONTROL_LARGE_SPEED", f"duration {duration:.3f} s is too short for the joint limits (needs {traj.duration:.3f} s)"
             )
-        q, qd, qdd = _sample(traj, lim.dt)
+        q = _sample(traj, lim.dt)[0]
+        qd, qdd = _finite_diff(q, q0, qd0, lim.dt)  # integrator-consistent (exact tracking)
         vmax = _max_tool_speed(kin, q, qd, stride=5)
         if vmax <= 0.98 * lim.lin_v:
             return PlannedMotion(q, qd, qdd, False, q0, qd0)
@@ -422,13 +427,9 @@ def plan_angular_waypoints(
                 t += tr.duration - (ov[i] if i < len(ov) else 0.0)
             n = max(1, math.ceil(max(s + tr.duration for s, tr in zip(st, trajs)) / lim.dt - 1e-9))
             q = np.tile(q0, (n, 1))
-            qd = np.zeros((n, 6))
-            qdd = np.zeros((n, 6))
             for i, (s, tr) in enumerate(zip(st, trajs)):
-                p, v, a = _sample(tr, lim.dt, t0=-s, n=n)
-                q += p - starts[i]
-                qd += v
-                qdd += a
+                q += _sample(tr, lim.dt, t0=-s, n=n)[0] - starts[i]
+            qd, qdd = _finite_diff(q, q0, np.zeros(6), lim.dt)  # integrator-consistent
             return q, qd, qdd
 
         def check(ov: list[float]) -> bool:
@@ -477,6 +478,8 @@ class TwistGenerator:
         self.finished = False
         self.v = tw.copy()
         self.error = np.zeros(6)
+        self._e_lin, self._e_rot = self.error[:3], self.error[3:]
+        self.jac = kin.jacobian(q)
         self.set_target(np.zeros(6))
 
     def set_target(self, twist: np.ndarray) -> None:
@@ -501,37 +504,50 @@ class TwistGenerator:
         self.inp.target_velocity = self.target.tolist()
         self.inp.target_acceleration = [0.0] * 6
         self.finished = False
+        self._target_zero = not self.target.any()
+        self._turning = True  # re-evaluated by commit()
 
     def qd_next(self, q: np.ndarray) -> np.ndarray:
-        """Joint velocity for the next step; the arm then calls :meth:`commit` with its scale."""
-        res = self.otg.update(self.inp, self.out)
-        self.out.pass_to_input(self.inp)
-        v = np.array(self.out.new_velocity)
-        self.v = v
-        if res == Result.Finished:
+        """Joint velocity for the next step; the arm then calls :meth:`commit` with its scale.
+        Leaves the Jacobian at ``q`` in :attr:`jac` (the arm's governor reuses it) and the pose
+        error in :attr:`error`. Written for few numpy calls: this runs every control block."""
+        if self.otg.update(self.inp, self.out) == Result.Finished:
             self.finished = True
+        self.out.pass_to_input(self.inp)
+        v = self.v
+        v[:] = self.out.new_velocity
         kin = self.kin
-        jac = kin.jacobian(q)  # also updates the frame placement
+        # computeFrameJacobian also updates the frame placement.
+        self.jac = jac = pin.computeFrameJacobian(kin.model, kin.data, q, kin.tool_id, _LWA)
         cur = kin.data.oMf[kin.tool_id]
         e = self.error
-        e[:3] = self.p - cur.translation
-        e[3:] = pin.log3(self.r @ cur.rotation.T)
-        rhs = v + self.GAIN * e
+        np.subtract(self.p, cur.translation, out=self._e_lin)
+        self._e_rot[:] = pin.log3(self.r @ cur.rotation.T)
+        rhs = self.GAIN * e
+        rhs += v
         # Damped least squares with a small constant damping: exact away from singularities
-        # (relative error lambda^2 / sigma^2), bounded joint speeds near them.
-        return jac.T @ np.linalg.solve(jac @ jac.T + self._damp, rhs)
+        # (relative error lambda^2 / sigma^2), bounded joint speeds near them. J J^T + lambda^2 I
+        # is symmetric positive definite: LAPACK's Cholesky solve, without numpy's wrapper cost.
+        a = np.dot(jac, jac.T)
+        a += self._damp
+        _, x, info = _dposv(a, rhs, overwrite_a=1, overwrite_b=1)
+        if info != 0:  # cannot happen with lambda > 0; keep a safe answer anyway
+            x = np.linalg.lstsq(jac, rhs, rcond=None)[0]
+            return x
+        return np.dot(x, jac)
 
     def commit(self, scale: float) -> None:
         """Advance the Cartesian reference by the fraction of the step the governor allowed."""
         dt = self.lim.dt * scale
         v = self.v
-        self.p += v[:3] * dt
-        if v[3] or v[4] or v[5]:
+        self.p += dt * v[:3]
+        if self._turning:
             self.r = pin.exp3(v[3:] * dt) @ self.r
+            self._turning = bool(v[3:].any() or self.target[3:].any())
 
     @property
     def at_rest(self) -> bool:
-        return self.finished and not np.any(self.target)
+        return self.finished and self._target_zero
 
 
 class JointVelocityGenerator:
