@@ -118,21 +118,49 @@ class EmulatorWorld(World):
 
 
 class LabWorld(World):
-    """A real arm and camera: real time; beacon events are prompted to the operator."""
+    """A real arm and camera in real time. Beacon events are prompted to the operator, who places
+    and removes the balls; the camera is read on its own thread so the 40 Hz control loop never
+    waits for a frame."""
 
-    def __init__(self, arm_url: str, camera_url: str, calib_path: str, prompt=print) -> None:
+    def __init__(self, arm_url: str, camera_url: str, calib_path: str, prompt=print, ask=input,
+                 on_event=None) -> None:
+        import threading
+
         from ..camera.calibration import load_calibration
         from ..camera.pipeline import BeaconPipeline
         from ..camera.sources import open_source
 
         self.calib = load_calibration(calib_path)
         self.source = open_source(camera_url)
-        self.pipeline = BeaconPipeline(self.calib, self.source)
         self._pipeline_cls = BeaconPipeline
-        self.arm = open_arm(arm_url, calib=calib_path)
-        self._prompt = prompt
+        self.pipeline = BeaconPipeline(self.calib, self.source)
+        try:
+            self.arm = open_arm(arm_url, calib=calib_path)
+        except Exception:
+            self.source.close()
+            raise
+        self._prompt, self._ask, self._on_event = prompt, ask, on_event
         self._t0 = time.monotonic()
         self._states: list[BeaconState] = []
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self.camera_error: Optional[BaseException] = None
+        self._thread = threading.Thread(target=self._read_camera, name="lab-camera", daemon=True)
+        self._thread.start()
+
+    def _read_camera(self) -> None:
+        while not self._stop.is_set():
+            try:
+                obs = self.pipeline.step()
+            except Exception as exc:  # a camera that fails mid-run must stop the trial, not hang it
+                log.error("camera failed: %s", exc)
+                self.camera_error = exc
+                return
+            if obs is None:
+                time.sleep(0.005)
+                continue
+            with self._lock:
+                self._states = obs.beacons
 
     def now(self) -> float:
         return time.monotonic() - self._t0
@@ -142,22 +170,28 @@ class LabWorld(World):
 
     def reset(self) -> None:
         self._prompt("Clear the table of beacons, then press Enter")
-        input()
-        self.pipeline = self._pipeline_cls(self.calib, self.source)
+        self._ask()
+        with self._lock:
+            self.pipeline = self._pipeline_cls(self.calib, self.source)
+            self._states = []
 
     def apply(self, event: BeaconEvent) -> None:
         where = f" at ({event.position_cm[0]:.0f}, {event.position_cm[1]:.0f}) cm" if event.position_cm else ""
         what = event.kind.value if event.kind else f"beacon {event.id}"
         self._prompt(f"NOW: {event.action} {what}{where}")
+        if self._on_event is not None:  # e.g. a scripted operator in tests
+            self._on_event(event)
 
     def beacons(self) -> list[BeaconState]:
-        obs = self.pipeline.step()
-        if obs is not None:
-            self._states = obs.beacons
-        return self._states
+        if self.camera_error is not None:
+            raise RuntimeError(f"the camera stopped: {self.camera_error}")
+        with self._lock:
+            return list(self._states)
 
     def close(self) -> None:
+        self._stop.set()
         try:
             self.arm.close()
         finally:
+            self._thread.join(timeout=2.0)
             self.source.close()
