@@ -580,8 +580,11 @@ class ArmSim:
             return plan_cartesian_waypoints(self.kin, self.lim, self.q_ref, targets, speeds, radii)
         targets = [self._joint_target(w.angles_deg) for w in wps]
         durations = [self._duration(w.duration_s) for w in wps]
-        speed = np.minimum(self.lim.qd_max, np.radians(self.config.default_joint_speed_deg_s))
-        return plan_angular_waypoints(self.kin, self.lim, self.q_ref, targets, durations, speed, blend)
+        # The default joint speed applies to waypoints without a duration; a duration is met
+        # within the hard limits (as reach_joint_angles does).
+        default = np.minimum(self.lim.qd_max, np.radians(self.config.default_joint_speed_deg_s))
+        speeds = [default if d is None else self.lim.qd_max for d in durations]
+        return plan_angular_waypoints(self.kin, self.lim, self.q_ref, targets, durations, speeds, blend)
 
     def play_waypoints(self, waypoints: list, kind: str = "cartesian", use_optimal_blending: bool = False) -> int:
         """Cartesian waypoints blend by their ``blending_radius``; angular ones blend with

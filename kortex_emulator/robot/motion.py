@@ -402,16 +402,21 @@ def plan_cartesian_waypoints(
 
 def plan_angular_waypoints(
     kin: Kinematics, lim: Limits, q0: np.ndarray, targets: list[np.ndarray], durations: list[float | None],
-    speed: np.ndarray, blend: bool,
+    speed: np.ndarray | Sequence[np.ndarray], blend: bool,
 ) -> PlannedMotion:
     """Joint-space segments through the targets; with ``blend`` consecutive segments overlap.
+    ``speed``: joint speed caps, one array for all segments or one per segment.
     Time-scaled so the tool speed stays below the limit (refused if durations forbid it)."""
     starts = [q0] + targets[:-1]
+    speeds = [np.asarray(speed, dtype=float)] * len(targets) if np.ndim(speed) == 1 else [
+        np.asarray(s, dtype=float) for s in speed]
+    if len(speeds) != len(targets):
+        raise ValueError(f"need one speed array per waypoint ({len(targets)}), got {len(speeds)}")
     scale = 1.0
     fixed = any(d is not None for d in durations)
     for _ in range(4):
         trajs = [
-            _ruckig_rest_to_rest(starts[i], targets[i], speed * scale, lim.qdd_max * scale**2,
+            _ruckig_rest_to_rest(starts[i], targets[i], speeds[i] * scale, lim.qdd_max * scale**2,
                                  lim.qddd_max * scale**3, min_duration=durations[i])
             for i in range(len(targets))
         ]

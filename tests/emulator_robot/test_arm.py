@@ -256,3 +256,36 @@ def test_ik_and_fk_api(arm):
     assert np.allclose(arm.forward_kinematics(q)[:3], arm.table_pose(30, 25)[:3], atol=1e-6)
     assert arm.joint_limits_deg.shape == (6, 2)
     assert arm.joint_speed_limits_deg_s.shape == (6,) and arm.joint_accel_limits_deg_s2.shape == (6,)
+
+
+def test_angular_waypoints_with_durations_use_the_hard_limits(arm):
+    """Kinova's 110-Waypoints/01 (Gen3-lite poses, 5 s each): joint 5 turns 143 deg in 5 s, faster
+    than the default joint speed (28.65 deg/s), which only applies to waypoints without a duration."""
+    from kortex_emulator.robot import AngularWaypoint
+
+    arm.run_default_action("Home")
+    run(arm, chunk=10)
+    poses = [(0.0, 344.0, 75.0, 360.0, 300.0, 0.0), (0.0, 21.0, 145.0, 272.0, 32.0, 273.0),
+             (42.0, 334.0, 79.0, 241.0, 305.0, 56.0)]
+    wps = [AngularWaypoint(p, duration_s=5.0) for p in poses]
+    assert arm.validate_waypoints(wps, "angular") == []
+    arm.play_waypoints(wps, "angular")
+    t0 = arm.time
+    vmax = run(arm, max_s=30.0, chunk=5)
+    assert arm.time - t0 == pytest.approx(15.0, abs=0.01)  # the durations are met
+    assert vmax <= LIMIT
+    err = (arm.joint_positions_deg() - np.array(poses[-1]) + 180) % 360 - 180
+    assert np.max(np.abs(err)) < 0.1
+    # Without a duration the same list is slower: the default joint speed caps it.
+    arm.play_waypoints([AngularWaypoint(p) for p in poses[:2]], "angular")
+    t0 = arm.time
+    run(arm, max_s=30.0, chunk=10)
+    def wrap(a):
+        return (np.asarray(a) + 180) % 360 - 180
+
+    path = [poses[-1]] + poses[:2]
+    least = sum(np.max(np.abs(wrap(b) - wrap(a))) / 28.65 for a, b in zip(path, path[1:]))
+    assert least > 7.0 and arm.time - t0 >= least  # no joint faster than 28.65 deg/s
+    # A duration below what the hard limits allow is still refused.
+    bad = arm.validate_waypoints([AngularWaypoint(poses[0], duration_s=0.5)], "angular")
+    assert bad and bad[0][1] == "CONTROL_LARGE_SPEED"
