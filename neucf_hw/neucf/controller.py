@@ -20,8 +20,9 @@ from numpy.typing import NDArray
 
 from ..beacons import BeaconKind, BeaconState
 from .architecture import NeuCFFields, TargetCue
+from .governor import braking_envelope, rate_limit
 from .params import NeuCFParams
-from .plant import GOAL, POS, VEL, plant_matrices
+from .plant import ACT, FORCE, GOAL, POS, VEL, plant_matrices
 from .policy import (
     blended_command,
     costs_to_go,
@@ -46,7 +47,9 @@ class NeuCFController:
         p = self.params
         self.reach_gains = reach_gains(p.plant)
         self.stop_gains = stop_gains(p.plant, p.stop_horizon, p.stop_effort, p.stop_nominal_speed)
-        self._A, self._B = plant_matrices(p.plant)
+        A, B = plant_matrices(p.plant)
+        frac = p.plant_fraction  # plant model time advanced per field step, in plant steps
+        self._A, self._B = np.eye(A.shape[0]) + frac * (A - np.eye(A.shape[0])), frac * B
         self._size = p.reach.size
         self._phis = neuron_directions(self._size)
         self._deg_per_neuron = 180.0 / (self._size - 1)
@@ -62,6 +65,7 @@ class NeuCFController:
         self.x = np.zeros(10)
         self.phase = Phase.WAITING
         self._moving = False
+        self._gap_steps = 0
         self._t_last: float | None = None
         self._t_next = 0.0
         self._target_id: int | None = None
@@ -87,7 +91,7 @@ class NeuCFController:
         if self._t_last is not None and t < self._t_last:
             raise ValueError(f"time went backwards: t={t} < previous {self._t_last}")
         pos = np.asarray(ee.position_cm, dtype=float)
-        vel = np.asarray(ee.velocity_cm_s, dtype=float) * p.time_scale  # model units
+        vel = np.asarray(ee.velocity_cm_s, dtype=float) * p.plant_time_scale  # model units
         if self._t_last is None:
             self.x[:] = 0.0
             self.x[VEL] = vel
@@ -112,10 +116,19 @@ class NeuCFController:
             vsum = np.zeros(2)
             for _ in range(n):
                 vsum += self._substep(targets, stop_present)
-            v = vsum / n / p.time_scale
+            v_plan = vsum / n / p.plant_time_scale
+            v = self._govern(v_plan, pos, n * p.step_s)
             speed = float(np.hypot(*v))
             if speed > p.max_speed_cm_s:
                 v = v * (p.max_speed_cm_s / speed)
+            if self.phase is Phase.MOVING and np.any(v != v_plan):
+                # the arm gets v, not the plan: the internal plant continues from what was sent, and
+                # its force and activation lose what the governor cut (back-calculation anti-windup)
+                cut = (v_plan - v) * p.plant_time_scale  # model units
+                self.x[VEL] -= cut
+                df = p.plant.mass * cut / (n * p.plant.dt * p.plant_fraction)
+                self.x[FORCE] -= df
+                self.x[ACT] -= df
             self._last_velocity = (float(v[0]), float(v[1]))
         out = ControlOutput(
             velocity_cm_s=self._last_velocity,
@@ -134,6 +147,22 @@ class NeuCFController:
         return out
 
     # -------------------------------------------------------------- internals
+    def _govern(self, v: Array, pos: Array, period_s: float) -> Array:
+        """Arm-feasible command (governor.py): braking envelope toward the selected target and a
+        rate limit while reaching; the braking controller's command goes out unlimited (the arm
+        brakes at its own limit, which is the shortest stop it can make)."""
+        g = self.params.governor
+        if self.phase is not Phase.MOVING:
+            return v
+        toward = None
+        if self._target_cm is not None:
+            goal = np.asarray(self._target_cm, dtype=float)
+            v = braking_envelope(v, pos, goal, g.brake_accel_cm_s2, g.lag_s)
+            d = float(np.hypot(*(goal - pos)))
+            if g.steer_first and d > 1e-6:
+                toward = (goal - pos) / d
+        return rate_limit(v, np.asarray(self._last_velocity), g.rate_accel_cm_s2, period_s, toward, g.steer_accel_cm_s2)
+
     def _mark_events(self, targets: list[BeaconState], stop_present: bool, t: float) -> None:
         scene = {b.id: b.table_cm for b in targets}
         if scene and not self._scene and not self.history.event_times("target_onset"):
@@ -173,7 +202,7 @@ class NeuCFController:
     def _substep(self, targets: list[BeaconState], stop_present: bool) -> Array:
         p = self.params
         pos = self.x[POS].copy()
-        speed = float(np.hypot(*self.x[VEL])) / p.time_scale
+        speed = float(np.hypot(*self.x[VEL])) / p.plant_time_scale
         if self.phase is Phase.REACHED and not self._scene_changed(self._reached_scene or {}, {b.id: b.table_cm for b in targets}):
             cues, used, dists = [], [], np.zeros(0)
         else:
@@ -185,8 +214,8 @@ class NeuCFController:
         goals = None
         if cues:
             centres = np.array([c.neuron for c in cues])
-            nearest = np.argmin(np.abs(np.arange(self._size)[:, None] - centres[None, :]), axis=1)
-            goals = neuron_goals(pos, dists[nearest], self._phis)
+            tpos = np.array([b.table_cm for b in used], dtype=float)
+            goals = neuron_goals(pos, tpos, centres, self._size, math.radians(self._deg_per_neuron))
         costs = costs_to_go(self.reach_gains, self.x, goals) if goals is not None else None
         self.fields.step(cues, stop_present, costs)
         f = self.fields.reach.output
@@ -208,9 +237,18 @@ class NeuCFController:
         else:
             if not self._moving and f.max() > p.initiation_threshold and nu.any():
                 self._moving = True
-            if self._moving and not nu.any() and not captured:
-                self._moving = False
+                self._gap_steps = 0
             if self._moving:
+                # continuation: a movement under way keeps the blend over the lower threshold, so
+                # it follows the bump as the fields re-compete instead of stopping to re-decide
+                nu = relative_desirability(f, p.continuation_threshold)
+                if nu.any() or captured:
+                    self._gap_steps = 0
+                else:
+                    self._gap_steps += 1
+                    if self._gap_steps * p.step_s > p.continuation_hold_s:
+                        self._moving = False
+            if self._moving and (nu.any() or captured):
                 self.phase = Phase.MOVING
                 reach = True
             else:

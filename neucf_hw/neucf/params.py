@@ -5,6 +5,7 @@ from dataclasses import dataclass, field
 from typing import Mapping
 
 from .fields import FieldParams
+from .governor import GovernorParams
 from .plant import PlantParams
 
 
@@ -55,14 +56,18 @@ class NeuCFParams:
     stop_effort: float = 1e-5
     stop_nominal_speed: float = 80.0  # model units/s (= 16 cm/s real) for the braking gains' SDN moment
     # clock
-    time_scale: float = 5.0  # real seconds per model second; model step 5 ms -> 25 ms real
+    time_scale: float = 5.0  # field clock: one field step = plant.dt * time_scale real s (25 ms)
+    plant_time_scale: float = 8.0  # real seconds per plant model second (slower plant: larger)
     max_substeps: int = 40  # per step() call; a longer gap is skipped, not replayed
     # decisions
     active_threshold: float = 0.2  # f(u) above this: neuron's controller is active
     initiation_threshold: float = 0.9  # max f(u) above this: movement starts
+    continuation_threshold: float = 0.05  # once moving, neurons above this stay in the blend
+    continuation_hold_s: float = 0.5  # once moving, a gap with nothing above it this long ends the movement
     pause_threshold: float = 0.5  # mean pause output above this: stop
     # arm mapping
     max_speed_cm_s: float = 25.0
+    governor: GovernorParams = field(default_factory=GovernorParams)
     capture_radius_cm: float = 2.0  # within this of the selected target, its own controller finishes
     reach_tolerance_cm: float = 0.4
     reach_speed_cm_s: float = 0.5
@@ -78,16 +83,30 @@ class NeuCFParams:
         """Real seconds per field/plant step."""
         return self.plant.dt * self.time_scale
 
+    @property
+    def plant_fraction(self) -> float:
+        """Plant steps (of plant.dt model s) advanced per field step."""
+        return self.time_scale / self.plant_time_scale
+
     def validate(self) -> None:
         for name in ("spatial", "outcome", "reach", "pause"):
             getattr(self, name).validate(name)
             if getattr(self, name).size != self.reach.size:
                 raise ValueError(f"NeuCFParams.{name}.size must equal reach.size")
         self.plant.validate()
-        if self.time_scale <= 0:
-            raise ValueError(f"NeuCFParams.time_scale must be > 0, got {self.time_scale}")
+        self.governor.validate()
+        if self.time_scale <= 0 or self.plant_time_scale <= 0:
+            raise ValueError(f"NeuCFParams.time_scale and plant_time_scale must be > 0, got "
+                             f"{self.time_scale}, {self.plant_time_scale}")
+        if self.plant_fraction > 1.0:
+            raise ValueError("NeuCFParams.plant_time_scale must be >= time_scale (the plant's Euler step "
+                             "must not exceed plant.dt)")
         if not 0 < self.active_threshold < self.initiation_threshold < 1:
             raise ValueError("need 0 < active_threshold < initiation_threshold < 1")
+        if not 0 < self.continuation_threshold <= self.active_threshold:
+            raise ValueError("need 0 < continuation_threshold <= active_threshold")
+        if self.continuation_hold_s < 0:
+            raise ValueError(f"NeuCFParams.continuation_hold_s must be >= 0, got {self.continuation_hold_s}")
         if not 0 < self.max_speed_cm_s:
             raise ValueError(f"NeuCFParams.max_speed_cm_s must be > 0, got {self.max_speed_cm_s}")
         if not 0 < self.position_sync <= 1:

@@ -69,9 +69,22 @@ def neuron_directions(size: int) -> Array:
     return np.linspace(0.0, np.pi, size)
 
 
-def neuron_goals(position: Array, distances: Array, phis: Array) -> Array:
-    """(size, 2) goals p_j = p + r_j [cos phi_j, sin phi_j]."""
-    return position[None, :] + distances[:, None] * np.stack([np.cos(phis), np.sin(phis)], axis=1)
+def neuron_goals(position: Array, targets: Array, centres: Array, size: int, rad_per_neuron: float) -> Array:
+    """(size, 2) goals: neuron j aims at the target k nearest to it on the field ring, rotated about
+    the hand by the ring offset (j - c_k) (c_k = the target's encoded direction, neuron units).
+
+    For a target in front (c_k its true direction) this is p + r_k [cos phi_j, sin phi_j], the
+    notes' "target encoded by neuron j". For a target behind the hand (encoded at the field edge)
+    the bump centre's goal is still the target itself, and since the ring joins 0 and 180 deg the
+    goals stay continuous when such a target's encoding jumps from one edge to the other.
+    """
+    off = np.arange(size)[:, None] - centres[None, :]
+    off = (off + size / 2.0) % size - size / 2.0  # signed ring offset, neuron units
+    k = np.argmin(np.abs(off), axis=1)
+    ang = off[np.arange(size), k] * rad_per_neuron
+    rel = targets[k] - position[None, :]
+    c, s = np.cos(ang), np.sin(ang)
+    return position[None, :] + np.stack([c * rel[:, 0] - s * rel[:, 1], s * rel[:, 0] + c * rel[:, 1]], axis=1)
 
 
 def relative_desirability(activity: Array, threshold: float) -> Array:

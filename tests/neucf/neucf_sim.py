@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
 import numpy as np
+from ruckig import ControlInterface, InputParameter, OutputParameter, Ruckig
 
 from neucf_hw.beacons import BeaconKind, BeaconState, Visibility
 from neucf_hw.neucf import EndEffectorState, NeuCFController, NeuCFParams, Phase
@@ -46,6 +47,56 @@ class SimArm:
         return EndEffectorState(position_cm=tuple(self.position), velocity_cm_s=tuple(self.velocity))
 
 
+class TwistArm:
+    """The emulated Gen3-lite's twist following, in the plane (as kortex_emulator's TwistGenerator):
+    Ruckig velocity interface at 250 Hz, 50 cm/s^2 and 500 cm/s^3 shared along the velocity change,
+    and a new target velocity restarts the profile from zero acceleration. A command that changes
+    every 25 ms therefore gains at most 0.5 * 500 * 0.025^2 = 0.16 cm/s per period (~6 cm/s^2).
+    Reproduces the emulator's recorded tool path within 0.1 cm (checked on a switch_1 trial)."""
+
+    def __init__(self, position: Sequence[float], accel: float = 50.0, jerk: float = 500.0,
+                 dt: float = 0.004, reset_acceleration: bool = True) -> None:
+        self.position = np.array(position, dtype=float)
+        self.velocity = np.zeros(2)
+        self.accel, self.jerk, self.dt, self.reset = accel, jerk, dt, reset_acceleration
+        self._otg = Ruckig(2, dt)
+        self._inp, self._out = InputParameter(2), OutputParameter(2)
+        self._inp.control_interface = ControlInterface.Velocity
+        self._inp.current_position = [0.0, 0.0]
+        self._inp.current_velocity = [0.0, 0.0]
+        self._inp.current_acceleration = [0.0, 0.0]
+        self._inp.max_velocity = [1e3, 1e3]
+        self._target: np.ndarray | None = None
+        self._clock = 0.0
+
+    def _set(self, command: np.ndarray) -> None:
+        if self._target is not None and np.array_equal(command, self._target):
+            return
+        self._target = command.copy()
+        dv = command - np.asarray(self._inp.current_velocity)
+        n = float(np.hypot(*dv))
+        frac = np.abs(dv) / n if n > 1e-12 else np.ones(2)
+        if self.reset:
+            self._inp.current_acceleration = [0.0, 0.0]
+        self._inp.max_acceleration = np.maximum(self.accel * frac, 1e-3 * self.accel).tolist()
+        self._inp.max_jerk = np.maximum(self.jerk * frac, 1e-3 * self.jerk).tolist()
+        self._inp.target_velocity = command.tolist()
+        self._inp.target_acceleration = [0.0, 0.0]
+
+    def advance(self, command: Sequence[float], duration: float) -> None:
+        self._set(np.asarray(command, dtype=float) / 100.0)  # Ruckig in m/s like the emulator
+        self._clock += duration
+        while self._clock >= self.dt - 1e-12:
+            self._clock -= self.dt
+            self._otg.update(self._inp, self._out)
+            self._out.pass_to_input(self._inp)
+            self.velocity = np.asarray(self._out.new_velocity) * 100.0
+            self.position = self.position + self.velocity * self.dt
+
+    def state(self) -> EndEffectorState:
+        return EndEffectorState(position_cm=tuple(self.position), velocity_cm_s=tuple(self.velocity))
+
+
 @dataclass
 class Trial:
     t: np.ndarray
@@ -59,18 +110,22 @@ class Trial:
 
 def run(scene: Callable[[float], list[BeaconState]], *, seed: int = 1, duration: float = 10.0,
         start: tuple[float, float] = (26.0, 4.0), params: NeuCFParams | None = None,
-        outcomes: dict[int, float] | None = None) -> Trial:
+        outcomes: dict[int, float] | None = None, arm: str = "twist") -> Trial:
+    """Closed loop at 25 ms. arm: "twist" (the emulated Kortex twist following, TwistArm) or
+    "lag" (SimArm: 80 ms first-order lag, 80 cm/s^2)."""
     ctrl = NeuCFController(params or NeuCFParams(), seed=seed)
     for k, v in (outcomes or {}).items():
         ctrl.set_expected_outcome(k, v)
-    arm = SimArm(position=np.array(start, dtype=float))
+    if arm not in ("twist", "lag"):
+        raise ValueError(f"arm must be 'twist' or 'lag', got {arm!r}")
+    sim = TwistArm(start) if arm == "twist" else SimArm(position=np.array(start, dtype=float))
     ts, pos, cmd, vel, phase, tid = [], [], [], [], [], []
     for i in range(int(round(duration / CONTROL_DT))):
         t = i * CONTROL_DT
-        out = ctrl.step(scene(t), arm.state(), t)
-        ts.append(t); pos.append(arm.position.copy()); vel.append(arm.velocity.copy())
+        out = ctrl.step(scene(t), sim.state(), t)
+        ts.append(t); pos.append(sim.position.copy()); vel.append(sim.velocity.copy())
         cmd.append(out.velocity_cm_s); phase.append(out.phase); tid.append(out.target_id)
-        arm.advance(out.velocity_cm_s, CONTROL_DT)
+        sim.advance(out.velocity_cm_s, CONTROL_DT)
     return Trial(np.array(ts), np.array(pos), np.array(cmd), np.array(vel), phase, tid, ctrl)
 
 
@@ -80,6 +135,10 @@ def straightness_r2(path: np.ndarray) -> float:
     _, s, _ = np.linalg.svd(c, full_matrices=False)
     total = float((s**2).sum())
     return 1.0 if total == 0 else float(s[0] ** 2 / total)
+
+
+def path_length(path: np.ndarray) -> float:
+    return float(np.hypot(*np.diff(path, axis=0).T).sum())
 
 
 def speeds(v: np.ndarray) -> np.ndarray:
