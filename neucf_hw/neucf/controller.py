@@ -6,8 +6,9 @@ Loop idiom (call at the control rate, e.g. every 25 ms):
     out = ctrl.step(beacons, EndEffectorState(position_cm=(x, y), velocity_cm_s=(vx, vy)), t)
 
 Each call syncs the internal plant's position to the measured one, runs as many field/plant steps
-as the clock needs, and returns the internal plant's mean velocity over them (real cm/s, capped at
-max_speed_cm_s with the direction kept). See MODEL.md for the model and every choice made here.
+as the clock needs, and returns the internal plant's mean velocity over them after the arm-feasibility
+governor (governor.py; real cm/s, capped at max_speed_cm_s with the direction kept). See MODEL.md for
+the model and every choice made here.
 """
 from __future__ import annotations
 
