@@ -159,6 +159,7 @@ class ArmSim:
         self._ctl_dt = self._ctl_steps * self.dt
         self._ctl_lim = replace(self.lim, dt=self._ctl_dt)
         self._online_dqd = 4.0 * qdd_max * self._ctl_dt  # bound on online reference accelerations
+        self._plan_cache: tuple | None = None  # (key, limits, plan) of the last validated waypoint list
         self._tick = 0  # steps done in the current online control block
         self._blk_len = self._ctl_steps
         self._blk_w = np.zeros((3, 6))  # rows: scratch (q), block start velocity, its change
@@ -534,38 +535,64 @@ class ArmSim:
                 out.append(w if isinstance(w, AngularWaypoint) else AngularWaypoint(angles_deg=w))
         return out
 
-    def validate_waypoints(self, waypoints: list, kind: str = "cartesian") -> list[tuple[int, str, str]]:
-        """Problems as (index, sub_code name, message); empty list = valid."""
+    def validate_waypoints(self, waypoints: list, kind: str = "cartesian",
+                           use_optimal_blending: bool = False) -> list[tuple[int, str, str]]:
+        """Problems as (index, sub_code name, message); empty list = valid.
+
+        The plan made here is kept: ``play_waypoints`` with the same list from the same state
+        (arm not moved, same limits; for angular lists the same ``use_optimal_blending``) starts
+        it without planning again."""
         with self._lock:
-            problems: list[tuple[int, str, str]] = []
+            return self._check_waypoints(waypoints, kind, use_optimal_blending)[0]
+
+    def _check_waypoints(self, waypoints: list, kind: str, blend: bool):
+        """(problems, plan or None)."""
+        problems: list[tuple[int, str, str]] = []
+        try:
+            wps = self._parse_waypoints(waypoints, kind)
+        except MotionError as err:
+            return [(-1, err.sub_code, err.message)], None
+        guess = self.q_ref
+        for i, w in enumerate(wps):
             try:
-                wps = self._parse_waypoints(waypoints, kind)
-            except MotionError as err:
-                return [(-1, err.sub_code, err.message)]
-            guess = self.q_ref
-            for i, w in enumerate(wps):
-                try:
-                    if kind == "cartesian":
-                        target = pose_to_se3(_vec(w.pose, 6, "pose"))
-                        if w.blending_radius < 0:
-                            raise MotionError("INVALID_PARAM", "negative blending radius")
-                        if w.max_linear_speed is not None:
-                            self._speed(w.max_linear_speed, self.config.speed_limit, "linear speed (m/s)")
-                        if w.max_angular_speed is not None:
-                            self._speed(w.max_angular_speed, self.config.angular_speed_limit, "angular speed (deg/s)")
-                        guess = self.kin.ik(target, guess=guess)
-                    else:
-                        guess = self._joint_target(w.angles_deg)
-                        self._duration(w.duration_s)
-                except (MotionError, IKError, ValueError) as err:
-                    sub = getattr(err, "sub_code", "INVALID_PARAM")
-                    problems.append((i, sub, getattr(err, "message", str(err))))
-            if not problems:
-                try:
-                    self._plan_waypoints(wps, kind, False)
-                except MotionError as err:
-                    problems.append((-1, err.sub_code, err.message))
-            return problems
+                if kind == "cartesian":
+                    target = pose_to_se3(_vec(w.pose, 6, "pose"))
+                    if w.blending_radius < 0:
+                        raise MotionError("INVALID_PARAM", "negative blending radius")
+                    if w.max_linear_speed is not None:
+                        self._speed(w.max_linear_speed, self.config.speed_limit, "linear speed (m/s)")
+                    if w.max_angular_speed is not None:
+                        self._speed(w.max_angular_speed, self.config.angular_speed_limit, "angular speed (deg/s)")
+                    guess = self.kin.ik(target, guess=guess)
+                else:
+                    guess = self._joint_target(w.angles_deg)
+                    self._duration(w.duration_s)
+            except (MotionError, IKError, ValueError) as err:
+                sub = getattr(err, "sub_code", "INVALID_PARAM")
+                problems.append((i, sub, getattr(err, "message", str(err))))
+        if problems:
+            return problems, None
+        key = self._plan_key(wps, kind, blend)
+        cache = self._plan_cache
+        if cache is not None and cache[0] == key and cache[1] is self.lim:  # limits are replaced, not mutated
+            return [], cache[2]
+        try:
+            plan = self._plan_waypoints(wps, kind, blend)
+        except MotionError as err:
+            return [(-1, err.sub_code, err.message)], None
+        self._plan_cache = (key, self.lim, plan)
+        return [], plan
+
+    def _plan_key(self, wps, kind: str, blend: bool) -> tuple:
+        """Everything a waypoint plan depends on (the cache key)."""
+        if kind == "cartesian":
+            items = tuple((tuple(float(v) for v in w.pose), float(w.blending_radius), w.max_linear_speed,
+                           w.max_angular_speed) for w in wps)
+            blend = False  # Cartesian lists blend by their radii
+        else:
+            items = tuple((tuple(float(v) for v in w.angles_deg), w.duration_s) for w in wps)
+        return (kind, bool(blend), items, self._x_ref.tobytes(), self.qdd_ref.tobytes(),
+                self.config.speed_limit, self.config.angular_speed_limit, self.config.default_joint_speed_deg_s)
 
     def _plan_waypoints(self, wps, kind: str, blend: bool) -> PlannedMotion:
         if np.any(np.abs(self.qd_ref) > 1e-9):
@@ -588,14 +615,15 @@ class ArmSim:
 
     def play_waypoints(self, waypoints: list, kind: str = "cartesian", use_optimal_blending: bool = False) -> int:
         """Cartesian waypoints blend by their ``blending_radius``; angular ones blend with
-        ``use_optimal_blending``. Raises MotionError with the first problem."""
+        ``use_optimal_blending``. Raises MotionError with the first problem. Plans once (or not at
+        all after ``validate_waypoints`` of the same list from the same state)."""
         with self._lock:
             self._check_ready()
-            problems = self.validate_waypoints(waypoints, kind)
+            problems, plan = self._check_waypoints(waypoints, kind, use_optimal_blending)
             if problems:
                 i, sub, msg = problems[0]
                 raise MotionError(sub, f"waypoint {i}: {msg}")
-            plan = self._plan_waypoints(self._parse_waypoints(waypoints, kind), kind, use_optimal_blending)
+            self._plan_cache = None  # a started plan is consumed
             return self._start(plan, "reach")
 
     def set_twist(self, linear_m_s, angular_deg_s, frame: str = "base") -> int:

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg.lapack import dposv as _dposv
 
 from .model import JOINTS, TOOL_FRAME, build_model, reach_bound_m
 
@@ -208,12 +209,26 @@ class Kinematics:
         raise ik_error("unreachable", f"no solution from {len(seeds)} starts (best residual {pos_err:.3f} m)")
 
     def track(self, target: pin.SE3, q: np.ndarray, iters: int = 3) -> tuple[np.ndarray, float]:
-        """Newton steps from a nearby q (path following). Returns (q, residual norm)."""
-        e = self._error(target, q)
-        for _ in range(iters):
-            if np.linalg.norm(e[:3]) < self.POS_TOL and np.linalg.norm(e[3:]) < self.ROT_TOL:
+        """Newton steps from a nearby q (path following). Returns (q, residual norm).
+        Path planning calls it at every knot: one Jacobian call per iteration (it also places
+        the frame), a LAPACK Cholesky solve of the lightly regularised normal equations."""
+        model, data, fid = self.model, self.data, self.tool_id
+        tp, tr = target.translation, target.rotation
+        e = np.empty(6)
+        q = np.array(q, dtype=float)
+        reg = 1e-10 * np.eye(6)
+        for it in range(iters + 1):
+            jac = pin.computeFrameJacobian(model, data, q, fid, _LWA)
+            cur = data.oMf[fid]
+            e[:3] = tp - cur.translation
+            e[3:] = pin.log3(tr @ cur.rotation.T)
+            ex, ey, ez, rx, ry, rz = e.tolist()
+            if (ex * ex + ey * ey + ez * ez < self.POS_TOL**2 and rx * rx + ry * ry + rz * rz < self.ROT_TOL**2) or it == iters:
                 break
-            jac = self.jacobian(q)
-            q = q + np.linalg.solve(jac.T @ jac + 1e-10 * np.eye(6), jac.T @ e)
-            e = self._error(target, q)
+            a = np.dot(jac.T, jac)
+            a += reg
+            _, dq, info = _dposv(a, np.dot(e, jac))
+            if info != 0:
+                dq = np.linalg.lstsq(jac, e, rcond=None)[0]
+            q += dq
         return q, float(np.linalg.norm(e))

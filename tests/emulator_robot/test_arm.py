@@ -289,3 +289,80 @@ def test_angular_waypoints_with_durations_use_the_hard_limits(arm):
     # A duration below what the hard limits allow is still refused.
     bad = arm.validate_waypoints([AngularWaypoint(poses[0], duration_s=0.5)], "angular")
     assert bad and bad[0][1] == "CONTROL_LARGE_SPEED"
+
+
+def _scripted_session(arm: ArmSim) -> list[np.ndarray]:
+    """Reach, twists (changing every 25 ms), stop, joint reach; joint states every 5 ms."""
+    out = []
+
+    def go(steps: int) -> None:
+        for _ in range(steps // 5):
+            arm.step(5)
+            out.append(np.concatenate([arm.dyn.q, arm.dyn.qd]))
+
+    arm.reach_pose(arm.table_pose(30, 20))
+    go(2500)
+    for k in range(40):
+        arm.set_twist([0.05 * np.sin(k / 6), 0.08 * np.cos(k / 9), 0.0], [0, 0, 0])
+        go(25)
+    arm.stop()
+    go(1000)
+    arm.run_default_action("Home")
+    go(8000)
+    return out
+
+
+def test_fast_path_matches_step_by_step_simulation():
+    """The fast path (jumps along exactly tracked references) against the full simulation of
+    every step (always_aba: no shortcut at all)."""
+    fast, slow = ArmSim(RobotConfig()), ArmSim(RobotConfig())
+    slow.dyn.always_aba = True
+    a, b = _scripted_session(fast), _scripted_session(slow)
+    assert len(a) == len(b)
+    diff = np.max(np.abs(np.array(a) - np.array(b)), axis=0)
+    assert diff[:6].max() < 1e-6 and diff[6:].max() < 1e-4, diff
+    assert not fast.busy and not slow.busy
+
+
+def test_validated_waypoint_plan_is_reused(arm, monkeypatch):
+    arm.reach_pose(arm.table_pose(26, 15))
+    run(arm)
+    calls = []
+    original = arm._plan_waypoints
+    monkeypatch.setattr(arm, "_plan_waypoints", lambda *a: calls.append(1) or original(*a))
+    wps = [CartesianWaypoint(arm.table_pose(30, 25)), CartesianWaypoint(arm.table_pose(20, 30))]
+    assert arm.validate_waypoints(wps, "cartesian") == []
+    assert arm.validate_waypoints(wps, "cartesian") == []  # same list, same state: cached
+    arm.play_waypoints(wps, "cartesian")
+    assert len(calls) == 1
+    run(arm)
+    assert np.linalg.norm(arm.tool_pose()[:3] - wps[-1].pose[:3]) < 1e-3
+    arm.play_waypoints(wps[:1], "cartesian")  # no validation before: plans once, not twice
+    assert len(calls) == 2
+    run(arm)
+    # The arm moved: the list validated from the old state is planned again.
+    arm.play_waypoints(wps, "cartesian")
+    assert len(calls) == 3
+
+
+def test_reach_from_the_start_slows_only_near_the_singular_wrist(arm):
+    """The start pose has the wrist at J4 = 0; the reach is slowed where the joint speeds bind
+    (near the start), not along the whole path."""
+    target = arm.table_pose(27, 35)
+    arm.reach_pose(target)
+    t0, p0 = arm.time, arm.tool_pose()[:3]
+    speeds, qd_ratio = [], 0.0
+    while arm.busy:
+        arm.step(2)
+        speeds.append(arm.tool_speed())
+        qd_ratio = max(qd_ratio, float(np.max(np.abs(np.radians(arm.joint_velocities_deg())) / arm.lim.qd_max)))
+    speeds = np.array(speeds)
+    assert speeds.max() <= LIMIT and speeds.max() > 0.24  # reaches the requested speed
+    assert arm.time - t0 < 2.8  # 31 cm (uniformly slowed: 5.5 s)
+    assert qd_ratio <= 1.0 + 1e-6
+    assert np.linalg.norm(arm.tool_pose()[:3] - target[:3]) < 1e-3
+    # Near full speed after the first centimetres: above 0.2 m/s from 11 cm on until braking.
+    dist = np.cumsum(speeds * 0.002)
+    cruise = (dist > 0.11) & (dist < 0.25)
+    assert cruise.any() and speeds[cruise].min() > 0.2
+    assert np.linalg.norm(target[:3] - p0) > 0.3
