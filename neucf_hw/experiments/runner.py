@@ -9,7 +9,8 @@ and the tool has settled after the last scripted event, or at the scenario's tim
 Choices (README, "Experiments"): both controllers see only beacons the camera has seen within
 the last ``stale_s`` = 0.25 s, or that the arm itself hides from the camera (``BeaconView``); the
 tracker's own "disappeared" state follows the paper (3 s). The polynomial baseline's duration
-T is NeuCF's operating time (movement onset to end) in the same setup and repeat.
+T is NeuCF's operating time (movement onset to end) in the same setup and repeat (in a stop setup,
+that of the same reach without the stop beacon).
 """
 from __future__ import annotations
 
@@ -26,10 +27,10 @@ from typing import Callable, Optional, Sequence
 import numpy as np
 
 from ..baseline.cubic import PolynomialController
-from ..beacons import BeaconState, Visibility
+from ..beacons import BeaconKind, BeaconState, Visibility
 from ..neucf import EndEffectorState, NeuCFController, NeuCFParams
 from .metrics import compute_record_metrics
-from .scenarios import Scenario, Setup
+from .scenarios import Expected, Scenario, Setup
 from .world import World
 
 log = logging.getLogger(__name__)
@@ -359,6 +360,17 @@ class ExperimentPlan:
         return n * self.repeats * len(self.controllers)
 
 
+def _unstopped_operating_time(world: World, scenario: Scenario, setup: Setup, repeat: int, seed: int,
+                              neucf_params: Optional[NeuCFParams]) -> Optional[float]:
+    """NeuCF's operating time for the same reach without the stop beacon (not recorded): the
+    polynomial's duration T in a stop setup, so both plan the same reach at the same pace and
+    differ only in how they react to the stop."""
+    events = [e for e in setup.events if e.kind is not BeaconKind.STOP]
+    probe = Setup(setup.name, events, setup.time_limit_s, Expected(reach_id=None, stop=False), setup.start_cm)
+    return run_trial(world, scenario, probe, repeat, "neucf", seed=seed,
+                     neucf_params=neucf_params).operating_time_s
+
+
 def run_experiments(world: World, plan: ExperimentPlan, out_dir: Path,
                     progress: Optional[Callable[[str], None]] = None,
                     neucf_params: Optional[NeuCFParams] = None) -> list[dict]:
@@ -376,12 +388,15 @@ def run_experiments(world: World, plan: ExperimentPlan, out_dir: Path,
                 continue
             for repeat in range(1, plan.repeats + 1):
                 neucf_time = None
+                seed = 1000 * repeat + zlib.crc32(f"{scenario.name}/{setup.name}".encode()) % 997
                 for controller in plan.controllers:
-                    seed = 1000 * repeat + zlib.crc32(f"{scenario.name}/{setup.name}".encode()) % 997
                     result = run_trial(world, scenario, setup, repeat, controller, seed=seed,
                                        duration_s=neucf_time, neucf_params=neucf_params)
                     if controller == "neucf":
                         neucf_time = result.operating_time_s
+                        if setup.expected.stop:
+                            neucf_time = _unstopped_operating_time(world, scenario, setup, repeat, seed,
+                                                                   neucf_params) or neucf_time
                     name = f"{scenario.name}_{setup.name}_r{repeat}_{controller}.csv"
                     result.trajectory.write_csv(traj_dir / name)
                     records.append(record_of(result, f"trajectories/{name}"))

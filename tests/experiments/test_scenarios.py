@@ -48,7 +48,7 @@ def test_scenario_semantics():
         assert any(b.kind is BeaconKind.STOP for b in st.final_beacons().values())
     sw1 = S.load_builtin("switch_1").setups[0]
     assert set(sw1.beacons_at(0)) == {1} and set(sw1.final_beacons()) == {2}
-    assert sw1.cue_times() == [1.5]
+    assert sw1.cue_times() == [3.0]
     assert all(e.after_onset for e in sw1.events if e.t > 0)
     sw2 = S.load_builtin("switch_2")
     for st in sw2.setups:

@@ -9,14 +9,14 @@ setups:
     expected: {stop: true}
     events:
       - {t: 0, action: place, id: 1, kind: target, position_cm: [27, 35]}
-      - {t: 1.5, after: movement_onset, action: place, id: 2, kind: stop, position_cm: [10, 20]}
+      - {t: 4.0, after: movement_onset, action: place, id: 2, kind: stop, position_cm: [10, 20]}
   - name: B
     expected: {stop: true}
     events:
       - {t: 0, action: place, id: 1, kind: target, position_cm: [15, 32]}
-      - {t: 1.5, after: movement_onset, action: place, id: 2, kind: stop, position_cm: [40, 22]}
+      - {t: 4.0, after: movement_onset, action: place, id: 2, kind: stop, position_cm: [40, 22]}
   - name: C
     expected: {stop: true}
     events:
       - {t: 0, action: place, id: 1, kind: target, position_cm: [38, 34]}
-      - {t: 1.5, after: movement_onset, action: place, id: 2, kind: stop, position_cm: [12, 22]}
+      - {t: 4.0, after: movement_onset, action: place, id: 2, kind: stop, position_cm: [12, 22]}
