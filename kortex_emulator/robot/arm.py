@@ -20,14 +20,23 @@ Behaviour choices (Kortex-like; document for the services):
   (CONTROL_JOINT_POSITION_LIMIT) early enough to brake before the limit; a twist that cannot follow
   its Cartesian reference (workspace boundary) is aborted with CONTROL_OUTSIDE_WORKSPACE.
 - Safety: planned motions are time-scaled at planning time so the tool speed stays below
-  ``speed_limit``; online references (twist, joint speeds, low level) go through a governor that
-  scales the joint velocity of the next reference step so the tool speed stays below it.
+  ``speed_limit`` (Cartesian plans are slowed locally where joint speed limits bind); online
+  references (twist, joint speeds, low level) go through a governor that scales the joint
+  velocity of the next control block so the tool speed at its start and predicted end stays below
+  0.98 ``speed_limit``.
+- Online control: generators run every ``online_control_steps`` physics steps (default 8,
+  125 Hz); in between, the reference joint velocity ramps linearly to the new value (no steps in
+  the commanded velocity). Waypoint plans made by ``validate_waypoints`` are reused by
+  ``play_waypoints`` for the same list from the same state.
+- Speed: a state that tracks its reference exactly jumps along it (see :mod:`.dynamics`), so a
+  planned motion costs O(1) per ``step(n)`` call and an online one O(1) per control block.
 - Angles: joint angles in and out are degrees; inputs may be wrapped to [0, 360) (each maps to the
   unique equivalent inside the joint limits); outputs are continuous.
 """
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import threading
@@ -88,7 +97,8 @@ class RobotConfig:
     joint_accel_limits_deg_s2: tuple = tuple(JOINT_ACCEL_LIMITS_DEG_S2)
     controller_omega: float = 60.0  # rad/s, PD bandwidth of the joint controller
     #: Online references (twists, joint speeds, low-level commands, stops) are recomputed every
-    #: this many physics steps (4: 250 Hz) and held in between; 1 = every step.
+    #: this many physics steps (8: 125 Hz); in between the reference velocity ramps linearly to
+    #: the new value. 1 = every step.
     online_control_steps: int = 8
 
 
@@ -108,6 +118,18 @@ def _vec(values, n: int, what: str) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise MotionError("INVALID_PARAM", f"{what} has non-finite values")
     return arr
+
+
+@functools.lru_cache(maxsize=1024)
+def _block_coefficients(dt: float, L: int, t0: int, m: int) -> np.ndarray:
+    """Online control block of L steps, velocity after step j = qd0 + (j / L) dqd: the rows
+    [q, qd after step t0+m; q, qd before it] = coefficients @ [q after step t0; qd0; dqd]."""
+    s = dt * (m * t0 + 0.5 * m * (m + 1)) / L
+    c_end = (t0 + m) / L
+    coef = np.array([[1.0, dt * m, s], [0.0, 1.0, c_end],
+                     [1.0, dt * (m - 1), s - dt * c_end], [0.0, 1.0, c_end - 1.0 / L]])
+    coef.flags.writeable = False
+    return coef
 
 
 class ArmSim:
@@ -197,6 +219,18 @@ class ArmSim:
     @property
     def joint_accel_limits_deg_s2(self) -> np.ndarray:
         return np.degrees(self.lim.qdd_max)
+
+    def set_speed_limit(self, value: float) -> None:
+        """New tool linear speed limit (m/s) for motions commanded from now on; the running
+        online motion's governor uses it at once."""
+        v = float(value)
+        if not np.isfinite(v) or v <= 0:
+            raise ValueError(f"speed limit must be positive, got {value}")
+        with self._lock:
+            self.lim = replace(self.lim, lin_v=v)
+            self._ctl_lim = replace(self._ctl_lim, lin_v=v)
+            self.config.speed_limit = v
+            self._plan_cache = None
 
     # -- state -------------------------------------------------------------------------------
     def joint_positions_deg(self) -> np.ndarray:
@@ -339,10 +373,7 @@ class ArmSim:
             # End state and the state before the last step, as rows of C @ [q_ref; qd0; dqd].
             w = self._blk_w
             w[0] = q_ref
-            s = dt * (m * t0 + 0.5 * m * (m + 1)) / L
-            c_end = (t0 + m) / L
-            r = np.array([[1.0, dt * m, s], [0.0, 1.0, c_end],
-                          [1.0, dt * (m - 1), s - dt * c_end], [0.0, 1.0, c_end - 1.0 / L]]) @ w
+            r = np.dot(_block_coefficients(dt, L, t0, m), w)
             tau = dyn.reference_torque(r[2], r[3], qdd_ref)
             if tau is not None:
                 dyn.jump(r[0], r[1], tau)

@@ -59,6 +59,7 @@ class JointDynamics:
         self.kd = 2.0 * omega
         self.effort = EFFORT_LIMITS_NM.copy()
         self._tau_fast = (self.TAU_MARGIN * self.effort).tolist()
+        self._effort_list = self.effort.tolist()
         self.lower = np.array([j.lower for j in JOINTS])
         self.upper = np.array([j.upper for j in JOINTS])
         self.vmax = np.array([j.velocity for j in JOINTS])
@@ -78,21 +79,27 @@ class JointDynamics:
         """One step: PD on the reference at the current time plus the step's feed-forward
         acceleration (generators produce references obeying the same semi-implicit Euler)."""
         q, qd, dt = self.q, self.qd, self.dt
-        a = self.kp * (q_now - q)
-        a += self.kd * (qd_now - qd)
+        a = np.subtract(q_now, q)
+        a *= self.kp
+        e = np.subtract(qd_now, qd)
+        e *= self.kd
+        a += e
         a += qdd_ff
         tau = pin.rnea(self.model, self.data, q, qd, a)
-        if not self.always_aba and (np.abs(tau) <= self.effort).all():
+        # (Python floats: cheaper than three numpy calls on 6-vectors.)
+        within = all(-lim <= t <= lim for t, lim in zip(tau.tolist(), self._effort_list))
+        if within and not self.always_aba:
             self.tau = tau
             qdd = a
         else:
-            if not (np.abs(tau) <= self.effort).all():
+            if not within:
                 self.saturated_steps += 1
             np.minimum(tau, self.effort, out=tau)
             np.maximum(tau, -self.effort, out=tau)
             self.tau = tau
             qdd = pin.aba(self.model, self.data, q, qd, tau)
-        qd += dt * qdd
+        qdd *= dt
+        qd += qdd
         q += dt * qd
         # Safety net (references keep within the limits): clamp positions and velocities.
         np.minimum(self.x, self._xmax, out=self.x)
@@ -112,7 +119,7 @@ class JointDynamics:
         for t, lim in zip(tau.tolist(), self._tau_fast):
             if abs(t) > lim:
                 return None
-        return tau.copy()
+        return tau  # (pin.rnea returns a new array)
 
     def jump(self, q_end: np.ndarray, qd_end: np.ndarray, tau: np.ndarray) -> None:
         """Fast path: put the state at the end of an exactly tracked reference segment whose last

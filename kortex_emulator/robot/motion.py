@@ -3,14 +3,17 @@
 Two kinds of generator feed the joint controller one reference per physics step:
 
 * :class:`PlannedMotion`: precomputed arrays (q, qd, qdd) at every step, built at command time so
-  that every refusal (limits, workspace, speed) happens before the arm moves. Joint-space reaches
+  that every refusal (limits, workspace, speed) happens before the arm moves; qd and qdd are the
+  backward differences of q, so the joint controller tracks them exactly. Joint-space reaches
   are Ruckig position trajectories in joint space; Cartesian reaches are Ruckig trajectories of the
-  path parameters (distance along the straight line, angle about the fixed rotation axis) followed
-  by IK at every step. Waypoint lists superpose per-segment rest-to-rest trajectories, each starting
-  ``overlap`` seconds before the previous ends (blending; no overlap = stop at each waypoint).
+  path parameters (distance along the straight line, angle about the fixed rotation axis), IK at
+  knots 1 mm apart with a cubic spline between, and a local time warp where joint speeds bind
+  (see the Cartesian section). Waypoint lists superpose per-segment rest-to-rest trajectories,
+  each starting ``overlap`` seconds before the previous ends (blending; no overlap = stop at each
+  waypoint).
 * online generators (:class:`TwistGenerator`, :class:`JointVelocityGenerator`,
-  :class:`LowLevelGenerator`): a joint velocity per step, from Ruckig's online velocity (or
-  position) interface; the arm integrates it after its safety governor.
+  :class:`LowLevelGenerator`): a joint velocity per control block, from Ruckig's online velocity
+  (or position) interface; the arm ramps to it after its safety governor.
 
 Units inside this module: rad, rad/s, m, m/s, SI.
 """
@@ -122,25 +125,20 @@ def _ruckig_rest_to_rest(
     return traj
 
 
-def _sample(traj: Trajectory, dt: float, t0: float = 0.0, n: int | None = None):
-    """Position/velocity/acceleration at t = t0 + k dt (k = 1..n), held at the end."""
+def _positions(traj: Trajectory, dt: float, t0: float = 0.0, n: int | None = None) -> np.ndarray:
+    """Positions at t = t0 + k dt (k = 1..n): the start before the trajectory, its end after."""
     dur = traj.duration
     if n is None:
         n = max(1, math.ceil(dur / dt - 1e-9))
+    ts = t0 + (np.arange(n) + 1) * dt
+    inside = np.nonzero((ts > 0.0) & (ts < dur))[0]
     p = np.empty((n, traj.degrees_of_freedom))
-    v = np.zeros_like(p)
-    a = np.zeros_like(p)
-    for k in range(n):
-        t = t0 + (k + 1) * dt
-        if t >= dur:
-            p[k:] = traj.at_time(dur)[0]
-            break
-        if t <= 0.0:
-            p[k] = traj.at_time(0.0)[0]
-            continue
-        pk, vk, ak = traj.at_time(t)
-        p[k], v[k], a[k] = pk, vk, ak
-    return p, v, a
+    p[ts <= 0.0] = traj.at_time(0.0)[0]
+    p[ts >= dur] = traj.at_time(dur)[0]
+    if inside.size:
+        at = traj.at_time
+        p[inside] = [at(t)[0] for t in ts[inside].tolist()]
+    return p
 
 
 def _finite_diff(q: np.ndarray, q0: np.ndarray, qd0: np.ndarray, dt: float):
@@ -152,10 +150,12 @@ def _finite_diff(q: np.ndarray, q0: np.ndarray, qd0: np.ndarray, dt: float):
 
 def _max_tool_speed(kin: Kinematics, q: np.ndarray, qd: np.ndarray, stride: int = 1) -> float:
     best = 0.0
+    model, data, fid = kin.model, kin.data, kin.tool_id
     for k in range(0, len(q), stride):
-        jac = kin.jacobian(q[k])
-        best = max(best, float(np.linalg.norm(jac[:3] @ qd[k])))
-    return best
+        jac = pin.computeFrameJacobian(model, data, q[k], fid, _LWA)
+        x, y, z = np.dot(jac[:3], qd[k]).tolist()
+        best = max(best, x * x + y * y + z * z)
+    return math.sqrt(best)
 
 
 # -- joint space -----------------------------------------------------------------------------------
@@ -180,7 +180,7 @@ def plan_joint_motion(
             raise MotionError(
                 "CONTROL_LARGE_SPEED", f"duration {duration:.3f} s is too short for the joint limits (needs {traj.duration:.3f} s)"
             )
-        q = _sample(traj, lim.dt)[0]
+        q = _positions(traj, lim.dt)
         qd, qdd = _finite_diff(q, q0, qd0, lim.dt)  # integrator-consistent (exact tracking)
         vmax = _max_tool_speed(kin, q, qd, stride=5)
         if vmax <= 0.98 * lim.lin_v:
@@ -591,7 +591,15 @@ def plan_angular_waypoints(
                 raise MotionError("CONTROL_LARGE_SPEED", f"waypoint {i}: duration {durations[i]} s too short")
         base = [min(trajs[i].duration, trajs[i + 1].duration) / 4 if blend else 0.0 for i in range(len(trajs) - 1)]
 
+        built: dict[tuple, tuple] = {}
+
         def build(ov: list[float]):
+            key = tuple(ov)
+            if key not in built:
+                built[key] = _build(ov)
+            return built[key]
+
+        def _build(ov: list[float]):
             t, st = 0.0, []
             for i, tr in enumerate(trajs):
                 st.append(t)
@@ -599,16 +607,26 @@ def plan_angular_waypoints(
             n = max(1, math.ceil(max(s + tr.duration for s, tr in zip(st, trajs)) / lim.dt - 1e-9))
             q = np.tile(q0, (n, 1))
             for i, (s, tr) in enumerate(zip(st, trajs)):
-                q += _sample(tr, lim.dt, t0=-s, n=n)[0] - starts[i]
+                q += _positions(tr, lim.dt, t0=-s, n=n) - starts[i]
             qd, qdd = _finite_diff(q, q0, np.zeros(6), lim.dt)  # integrator-consistent
             return q, qd, qdd
 
-        def check(ov: list[float]) -> bool:
-            q, qd, _ = build(ov)
-            return bool(np.all(np.abs(qd) <= lim.qd_max)) and _max_tool_speed(kin, q, qd, 5) <= 0.98 * lim.lin_v
+        tool_speed: dict[tuple, float] = {}
 
-        q, qd, qdd = build(_overlaps_ok(check, base))
-        vt = _max_tool_speed(kin, q, qd, 5)
+        def speed_of(ov: list[float]) -> float:
+            key = tuple(ov)
+            if key not in tool_speed:
+                q, qd, _ = build(ov)
+                tool_speed[key] = _max_tool_speed(kin, q, qd, 5)
+            return tool_speed[key]
+
+        def check(ov: list[float]) -> bool:
+            qd = build(ov)[1]
+            return bool(np.all(np.abs(qd) <= lim.qd_max)) and speed_of(ov) <= 0.98 * lim.lin_v
+
+        ov = _overlaps_ok(check, base)
+        q, qd, qdd = build(ov)
+        vt = speed_of(ov)
         if vt <= 0.98 * lim.lin_v:
             return PlannedMotion(q, qd, qdd, False, q0, np.zeros(6))
         if fixed:
@@ -646,6 +664,7 @@ class TwistGenerator:
         self.inp.current_acceleration = [0.0] * 6
         self.inp.max_velocity = [1e3] * 6
         self.target = np.full(6, np.nan)
+        self._target_list: list[float] = []
         self.finished = False
         self.v = tw.copy()
         self.error = np.zeros(6)
@@ -655,27 +674,29 @@ class TwistGenerator:
 
     def set_target(self, twist: np.ndarray) -> None:
         """``twist``: (6,) linear m/s, angular rad/s, base frame, already within the limits."""
-        if np.array_equal(twist, self.target):
+        tw = [float(x) for x in twist]
+        if tw == self._target_list:
             return
-        self.target = np.array(twist, dtype=float)
-        cur = np.array(self.inp.current_velocity)
-        dv = self.target - cur
+        self._target_list = tw
+        self.target = np.array(tw)
+        dv = [a - b for a, b in zip(tw, self.inp.current_velocity)]
         lim = self.lim
-        amax = np.empty(6)
-        jmax = np.empty(6)
-        for sl, a, j in ((slice(0, 3), lim.lin_a, lim.lin_j), (slice(3, 6), lim.ang_a, lim.ang_j)):
-            n = np.linalg.norm(dv[sl])
-            frac = np.abs(dv[sl]) / n if n > 1e-12 else np.ones(3)
-            amax[sl] = np.maximum(a * frac, 1e-3 * a)
-            jmax[sl] = np.maximum(j * frac, 1e-3 * j)
+        amax, jmax = [], []
+        # Per-axis limits in proportion to the change: the velocity moves along a straight line.
+        for part, a, j in ((dv[:3], lim.lin_a, lim.lin_j), (dv[3:], lim.ang_a, lim.ang_j)):
+            n = math.sqrt(sum(x * x for x in part))
+            for x in part:
+                frac = abs(x) / n if n > 1e-12 else 1.0
+                amax.append(max(a * frac, 1e-3 * a))
+                jmax.append(max(j * frac, 1e-3 * j))
         # keep the current acceleration: a stream of changing twists (40 Hz) must not restart
         # from zero acceleration each time, or the arm accelerates far below its limit
-        self.inp.max_acceleration = amax.tolist()
-        self.inp.max_jerk = jmax.tolist()
-        self.inp.target_velocity = self.target.tolist()
+        self.inp.max_acceleration = amax
+        self.inp.max_jerk = jmax
+        self.inp.target_velocity = tw
         self.inp.target_acceleration = [0.0] * 6
         self.finished = False
-        self._target_zero = not self.target.any()
+        self._target_zero = not any(tw)
         self._turning = True  # re-evaluated by commit()
 
     def qd_next(self, q: np.ndarray) -> np.ndarray:

@@ -1,8 +1,10 @@
-"""Benchmark: ArmSim physics steps per second (1 kHz dynamics + controller + governor).
+"""Benchmark: ArmSim physics steps per second (1 kHz dynamics + controller + governor), planning times.
 
-Run: python tests/bench/bench_robot.py [--repeat 3]
-Prints steps/s and the real-time factor for: a twist, a Cartesian reach, a joint reach, holding
-still (idle fast path), plus the planning times. Best of ``--repeat`` runs (the machine may be shared).
+Run: python tests/bench/bench_robot.py [--repeat 5] [--steps 3000]
+Prints steps/s, the real-time factor and the ratio to the bare dynamics step (the machine may be
+shared and noisy: compare ratios within one run) for: twists (constant; a 40 Hz stream of changing
+twists stepped like the lockstep clock, 20-step chunks), a Cartesian reach, a joint reach, holding
+still; then planning times and the reach from the start pose. Best of ``--repeat`` runs.
 """
 
 from __future__ import annotations
@@ -11,123 +13,179 @@ import argparse
 import sys
 import time
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # run from a checkout
 
-from kortex_emulator.robot import ArmSim, RobotConfig
+from kortex_emulator.robot import AngularWaypoint, ArmSim, CartesianWaypoint, RobotConfig
 from kortex_emulator.robot.dynamics import JointDynamics
 from kortex_emulator.robot.model import build_model
 
+CHUNK = 20  # the lockstep clock's step batch
 
-def _rate(fn, steps: int, repeat: int) -> float:
-    best = float("inf")
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn(steps)
-        best = min(best, time.perf_counter() - t)
-    return steps / best
+
+def _best(fn: Callable[[], float], repeat: int) -> float:
+    """fn() returns the seconds of its timed part; best of ``repeat``."""
+    return min(fn() for _ in range(repeat))
+
+
+def _arm_at(x_cm: float, y_cm: float, **cfg) -> ArmSim:
+    arm = ArmSim(RobotConfig(**cfg))
+    arm.reach_pose(arm.table_pose(x_cm, y_cm))
+    arm.step(3000)
+    return arm
+
+
+def _stepped(arm: ArmSim, k: int, chunk: int) -> float:
+    t = time.perf_counter()
+    for _ in range(k // chunk):
+        arm.step(chunk)
+    arm.step(k % chunk)
+    return time.perf_counter() - t
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--steps", type=int, default=3000)
     args = ap.parse_args()
     n, rep = args.steps, args.repeat
-    rows = []
+    rows: list[tuple[str, float]] = []
 
     dyn = JointDynamics(build_model(), np.radians([0, -16, 75, 0, -60, 0]))
     z = np.zeros(6)
     q = dyn.q.copy()
 
-    def raw(k: int) -> None:
-        for _ in range(k):
+    def raw() -> float:
+        t = time.perf_counter()
+        for _ in range(n):
             dyn.step(q, z, z)
+        return time.perf_counter() - t
 
-    rows.append(("JointDynamics.step alone", _rate(raw, n, rep)))
+    rows.append(("JointDynamics.step alone", n / _best(raw, rep)))
 
-    def twist(k: int) -> None:
-        arm = ArmSim(RobotConfig())
-        arm.reach_pose(arm.table_pose(26, 12))
-        arm.step(2000)
-        arm.set_twist([0.0, 0.1, 0.0], [0, 0, 0])
-        arm.step(200)
+    def twist(chunk: int, **cfg) -> Callable[[], float]:
+        def run() -> float:
+            arm = _arm_at(26, 12, **cfg)
+            arm.set_twist([0.0, 0.1, 0.0], [0, 0, 0])
+            arm.step(200)
+            return _stepped(arm, n, chunk)
+        return run
+
+    rows.append(("twist, constant, step(3000)", n / _best(twist(n), rep)))
+    rows.append((f"twist, constant, step({CHUNK})", n / _best(twist(CHUNK), rep)))
+
+    def stream() -> float:
+        """40 Hz stream of changing twists, each followed by 25 ms in clock chunks (20 + 5)."""
+        arm = _arm_at(26, 12)
         t = time.perf_counter()
-        arm.step(k)
-        twist.elapsed = time.perf_counter() - t  # type: ignore[attr-defined]
+        for k in range(n // 25):
+            arm.set_twist([0.02 * np.cos(k / 7), 0.05 + 0.05 * np.sin(k / 5), 0.0], [0, 0, 0])
+            arm.step(20)
+            arm.step(5)
+        return time.perf_counter() - t
 
-    def best_inner(fn, k: int) -> float:
-        best = float("inf")
-        for _ in range(rep):
-            fn(k)
-            best = min(best, fn.elapsed)
-        return k / best
+    rows.append(("twist, 40 Hz stream, step(20)+step(5)", (n // 25) * 25 / _best(stream, rep)))
+    rows.append((f"twist, control every 4 steps, step({CHUNK})", n / _best(twist(CHUNK, online_control_steps=4), rep)))
+    rows.append((f"twist, control every step, step({CHUNK})", n / _best(twist(CHUNK, online_control_steps=1), rep)))
 
-    rows.append(("twist (online, control every 4 steps)", best_inner(twist, n)))
+    plan_ms: dict[str, float] = {}
 
-    def twist1(k: int) -> None:
-        arm = ArmSim(RobotConfig(online_control_steps=1))
-        arm.reach_pose(arm.table_pose(26, 12))
-        arm.step(2000)
-        arm.set_twist([0.0, 0.1, 0.0], [0, 0, 0])
-        arm.step(200)
-        t = time.perf_counter()
-        arm.step(k)
-        twist1.elapsed = time.perf_counter() - t  # type: ignore[attr-defined]
+    def reach(chunk: int) -> Callable[[], float]:
+        def run() -> float:
+            arm = _arm_at(26, 12)
+            t = time.perf_counter()
+            arm.reach_pose(arm.table_pose(10, 35))
+            plan_ms["reach_pose (26,12)->(10,35) cm"] = (time.perf_counter() - t) * 1e3
+            return _stepped(arm, min(n, 1500), chunk) * n / min(n, 1500)
+        return run
 
-    rows.append(("twist (online, control every step)", best_inner(twist1, n)))
+    rows.append((f"reach_pose (planned), step({CHUNK})", n / _best(reach(CHUNK), rep)))
+    rows.append(("reach_pose (planned), step(1)", n / _best(reach(1), rep)))
 
-    plan_times = {}
-
-    def reach(k: int) -> None:
-        arm = ArmSim(RobotConfig())
-        arm.reach_pose(arm.table_pose(26, 12))
-        arm.step(2000)
-        t = time.perf_counter()
-        arm.reach_pose(arm.table_pose(10, 35))
-        plan_times["reach_pose (26,12)->(10,35) cm plan"] = time.perf_counter() - t
-        t = time.perf_counter()
-        arm.step(min(k, 1000))
-        reach.elapsed = (time.perf_counter() - t) * k / min(k, 1000)  # type: ignore[attr-defined]
-
-    rows.append(("reach_pose (planned, per step)", best_inner(reach, n)))
-
-    def joint(k: int) -> None:
+    def joint() -> float:
         arm = ArmSim(RobotConfig())
         t = time.perf_counter()
         arm.run_default_action("Home")
-        plan_times["Home plan"] = time.perf_counter() - t
-        t = time.perf_counter()
-        arm.step(k)
-        joint.elapsed = time.perf_counter() - t  # type: ignore[attr-defined]
+        plan_ms["reach_joint_angles Home"] = (time.perf_counter() - t) * 1e3
+        return _stepped(arm, n, CHUNK)
 
-    rows.append(("reach_joint_angles Home (planned)", best_inner(joint, n)))
+    rows.append((f"reach_joint_angles Home, step({CHUNK})", n / _best(joint, rep)))
 
-    def idle(k: int) -> None:
+    def idle() -> float:
         arm = ArmSim(RobotConfig())
         arm.step(10)
-        t = time.perf_counter()
-        arm.step(k)
-        idle.elapsed = time.perf_counter() - t  # type: ignore[attr-defined]
+        return _stepped(arm, 100 * n, 100 * n)
 
-    rows.append(("idle (at rest, fast path)", best_inner(idle, 100 * n)))
+    rows.append(("idle (at rest, fast path)", 100 * n / _best(idle, rep)))
+
+    # Planning: Kinova's 110-Waypoints examples (Gen3-lite lists) from Home, best of `rep`.
+    def at_home() -> ArmSim:
+        arm = ArmSim(RobotConfig())
+        arm.run_default_action("Home")
+        arm.step(20000)
+        return arm
+
+    theta = (90.6, -1.0, 150.0)
+    cart = [CartesianWaypoint((x, y, z_) + theta) for x, y, z_ in
+            [(0.439, 0.194, 0.448), (0.200, 0.150, 0.400), (0.350, 0.050, 0.300)]]
+    ang = [AngularWaypoint(p, duration_s=5.0) for p in
+           [(0.0, 344.0, 75.0, 360.0, 300.0, 0.0), (0.0, 21.0, 145.0, 272.0, 32.0, 273.0),
+            (42.0, 334.0, 79.0, 241.0, 305.0, 56.0)]]
+
+    def timed(fn: Callable[[], object]) -> float:
+        t = time.perf_counter()
+        fn()
+        return (time.perf_counter() - t) * 1e3
+
+    def best_ms(make: Callable[[], Callable[[], object]]) -> float:
+        return min(timed(make()) for _ in range(rep))
+
+    def validate_then_play() -> Callable[[], object]:
+        arm = at_home()
+        arm.validate_waypoints(cart, "cartesian")
+        return lambda: arm.play_waypoints(cart, "cartesian")
+
+    def fresh(call: Callable[[ArmSim], object]) -> Callable[[], Callable[[], object]]:
+        def make() -> Callable[[], object]:
+            arm = at_home()
+            return lambda: call(arm)
+        return make
+
+    plan_ms["ValidateWaypointList 3 Cartesian (110/02)"] = best_ms(fresh(lambda a: a.validate_waypoints(cart, "cartesian")))
+    plan_ms["  then play_waypoints (plan reused)"] = best_ms(validate_then_play)
+    plan_ms["play_waypoints 3 Cartesian, not validated"] = best_ms(fresh(lambda a: a.play_waypoints(cart, "cartesian")))
+    plan_ms["ValidateWaypointList 3 angular (110/01)"] = best_ms(fresh(lambda a: a.validate_waypoints(ang, "angular")))
+
+    start = ArmSim(RobotConfig())
+    t = time.perf_counter()
+    start.reach_pose(start.table_pose(27, 35))
+    plan_ms["reach_pose start (26,4)->(27,35) cm"] = (time.perf_counter() - t) * 1e3
+    t0, vmax = start.time, 0.0
+    while start.busy:
+        start.step(5)
+        vmax = max(vmax, start.tool_speed())
+    reach_s = start.time - t0
 
     a, b = np.zeros(6), np.ones(6)
 
-    def probe(k: int) -> None:
-        for _ in range(k):
+    def probe() -> float:
+        t = time.perf_counter()
+        for _ in range(100000):
             a.__iadd__(b)
+        return time.perf_counter() - t
 
-    probe_us = 1e6 / _rate(probe, 100000, rep)
-    print(f"machine probe: numpy 6-vector in-place add = {probe_us:.2f} us (about 0.35 us on an idle core; "
-          "scale the numbers below by it)")
-    print(f"{'case':42s} {'steps/s':>12s} {'x real time':>12s} {'us/step':>9s}")
+    probe_us = _best(probe, rep) * 10
+    print(f"machine probe: numpy 6-vector in-place add = {probe_us:.2f} us (about 0.35 us on an idle core)")
+    base = rows[0][1]
+    print(f"{'case':46s} {'steps/s':>12s} {'x real time':>12s} {'us/step':>9s} {'/ dyn step':>10s}")
     for name, rate in rows:
-        print(f"{name:42s} {rate:12.0f} {rate / 1000.0:12.1f} {1e6 / rate:9.2f}")
-    for name, t in plan_times.items():
-        print(f"{name:42s} {t * 1e3:9.1f} ms")
+        print(f"{name:46s} {rate:12.0f} {rate / 1000.0:12.1f} {1e6 / rate:9.2f} {rate / base:10.2f}")
+    for name, ms in plan_ms.items():
+        print(f"{name:46s} {ms:9.1f} ms")
+    print(f"{'reach from the start (31 cm): duration, peak':46s} {reach_s:9.2f} s  {vmax:.3f} m/s")
 
 
 if __name__ == "__main__":

@@ -366,3 +366,23 @@ def test_reach_from_the_start_slows_only_near_the_singular_wrist(arm):
     cruise = (dist > 0.11) & (dist < 0.25)
     assert cruise.any() and speeds[cruise].min() > 0.2
     assert np.linalg.norm(target[:3] - p0) > 0.3
+
+
+def test_set_speed_limit_applies_to_twists_and_reaches(arm):
+    arm.set_speed_limit(0.1)
+    assert arm.config.speed_limit == 0.1 and arm.lim.lin_v == 0.1
+    arm.set_twist([0.5, 0.0, 0.0], [0, 0, 0])
+    vmax = 0.0
+    for _ in range(800):
+        arm.step(1)
+        vmax = max(vmax, arm.tool_speed())
+    assert 0.09 < vmax <= 0.1
+    arm.stop()
+    run(arm)
+    with pytest.raises(MotionError) as e:
+        arm.reach_pose(arm.table_pose(26, 30), translation_speed=0.2)
+    assert e.value.sub_code == "CONTROL_LARGE_SPEED"
+    arm.reach_pose(arm.table_pose(26, 30))
+    assert run(arm) <= 0.1
+    with pytest.raises(ValueError):
+        arm.set_speed_limit(0.0)
