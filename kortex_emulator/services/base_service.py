@@ -297,7 +297,7 @@ class BaseService:
         report = Base_pb2.WaypointValidationReport()
         try:
             kind, points = self._waypoints(wl)
-            problems = self.arm.validate_waypoints(points, kind)
+            problems = self.arm.validate_waypoints(points, kind, use_optimal_blending=wl.use_optimal_blending)
         except KortexError as exc:
             problems = [(0, exc.sub_code_name, exc.message)]
         for index, sub, text in problems:
