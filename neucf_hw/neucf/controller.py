@@ -260,9 +260,15 @@ class NeuCFController:
             if captured:
                 k = [b.id for b in used].index(self._capture_id)
             else:
-                phi_bar = math.atan2(float(nu @ np.sin(self._phis)), float(nu @ np.cos(self._phis)))
-                centre = math.degrees(phi_bar) / self._deg_per_neuron
-                k = int(np.argmin([abs(c.neuron - centre) for c in cues]))
+                ids = [b.id for b in used]
+                if self._target_id in ids and dists[ids.index(self._target_id)] < p.capture_radius_cm:
+                    # the target being reached entered the capture zone: keep it, even if the field's
+                    # bump, lagging the fast-turning direction to a near target, points elsewhere
+                    k = ids.index(self._target_id)
+                else:
+                    phi_bar = math.atan2(float(nu @ np.sin(self._phis)), float(nu @ np.cos(self._phis)))
+                    centre = math.degrees(phi_bar) / self._deg_per_neuron
+                    k = int(np.argmin([abs(c.neuron - centre) for c in cues]))
                 if dists[k] < p.capture_radius_cm:
                     self._capture_id = used[k].id
             self._target_id, self._target_cm = used[k].id, used[k].table_cm

@@ -68,7 +68,7 @@ class NeuCFParams:
     # arm mapping
     max_speed_cm_s: float = 25.0
     governor: GovernorParams = field(default_factory=GovernorParams)
-    capture_radius_cm: float = 2.0  # within this of the selected target, its own controller finishes
+    capture_radius_cm: float = 4.0  # within this of the selected target (about a ball radius), its own controller finishes
     reach_tolerance_cm: float = 0.4
     reach_speed_cm_s: float = 0.5
     stopped_speed_cm_s: float = 0.2
