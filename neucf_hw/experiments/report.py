@@ -53,7 +53,16 @@ def write_report(records: Sequence[dict], results: Sequence, out_dir: Path) -> l
 
 
 def _beacons_for_plot(pair) -> list:
-    return list(next(iter(pair.values())).placed)
+    """Every placed beacon; those a cue removed are labelled so (per controller they may differ
+    in switch_2, where the removed one is whichever that controller chose)."""
+    removed = set()
+    for r in pair.values():
+        removed.update(r.removed_ids)
+    out = []
+    for kind, pos, label in next(iter(pair.values())).placed:
+        bid = int(label.lstrip("#"))
+        out.append((kind, pos, f"{label} removed" if bid in removed else label))
+    return out
 
 
 def tables_markdown(records: Sequence[dict]) -> str:
