@@ -13,6 +13,7 @@ in low-level servoing only the session that switched to it may send BaseCyclic c
 """
 from __future__ import annotations
 
+import contextlib
 import logging
 import threading
 import time
@@ -104,13 +105,8 @@ class EmulatorCore:
     def start_motion(self, session: Session, start, handle: Optional[Base_pb2.ActionHandle] = None) -> int:
         """Run ``start()`` (an ArmSim call returning a motion id) under the lock, record its owner."""
         self.check_can_move(session)
-        with self.lock:
-            try:
-                motion_id = start()
-            except Exception as exc:
-                if hasattr(exc, "sub_code"):
-                    raise motion_error(exc) from None
-                raise
+        with self.robot():
+            motion_id = start()
             self.motion_owner = session.id
             if handle is not None:
                 self._actions[motion_id] = _ActiveAction(handle, session.id)
@@ -192,6 +188,17 @@ class EmulatorCore:
         note.timestamp.sec, note.timestamp.usec = self.timestamp()
         self.notifier.publish(SERVOING_TOPIC, note)
         self._publish_arm_state()
+
+    @contextlib.contextmanager
+    def robot(self):
+        """Hold the robot lock; the robot's MotionError / IKError leave as Kortex errors with their sub-code."""
+        from .robot.arm import IKError, MotionError
+
+        with self.lock:
+            try:
+                yield self.arm
+            except (MotionError, IKError) as exc:
+                raise motion_error(exc) from None
 
     # ---------------------------------------------------------------- scene
     @property

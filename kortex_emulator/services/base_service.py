@@ -21,7 +21,7 @@ from neucf_hw.kortex.ids import uid
 from neucf_hw.kortex.server import Connection, ServiceTable
 from neucf_hw.pb import Base_pb2, Common_pb2, Errors_pb2, ProductConfiguration_pb2
 
-from ..core import ACTION_TOPIC, ARM_STATE_TOPIC, SERVOING_TOPIC, EmulatorCore, motion_error
+from ..core import ACTION_TOPIC, ARM_STATE_TOPIC, SERVOING_TOPIC, EmulatorCore
 from ..robot import AngularWaypoint, CartesianWaypoint
 
 log = logging.getLogger(__name__)
@@ -368,13 +368,8 @@ class BaseService:
 
     def forward_kinematics(self, conn, msg):
         q = signed180(angles_from(msg.parse(Base_pb2.JointAngles)))
-        with self.core.lock:
-            try:
-                return fill_pose(Base_pb2.Pose(), self.arm.forward_kinematics(q))
-            except Exception as exc:
-                if hasattr(exc, "sub_code"):
-                    raise motion_error(exc) from None
-                raise
+        with self.core.robot() as arm:
+            return fill_pose(Base_pb2.Pose(), arm.forward_kinematics(q))
 
     def inverse_kinematics(self, conn, msg):
         data = msg.parse(Base_pb2.IKData)
@@ -383,13 +378,8 @@ class BaseService:
         guess = None
         if len(data.guess.joint_angles):
             guess = signed180(angles_from(data.guess))
-        with self.core.lock:
-            try:
-                q = self.arm.inverse_kinematics(pose, guess_deg=guess)
-            except Exception as exc:
-                if hasattr(exc, "sub_code"):
-                    raise motion_error(exc) from None
-                raise
+        with self.core.robot() as arm:
+            q = arm.inverse_kinematics(pose, guess_deg=guess)
         return joint_angles_msg(q)
 
     def arm_state(self, conn, msg):

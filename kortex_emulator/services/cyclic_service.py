@@ -76,15 +76,8 @@ class CyclicService:
         if not all(math.isfinite(v) for v in q):
             raise KortexError("an actuator position is not a finite number", Errors_pb2.ERROR_DEVICE,
                               Errors_pb2.INVALID_PARAM)
-        with core.lock:
-            try:
-                self.arm.low_level_command(signed180(q))
-            except Exception as exc:
-                if hasattr(exc, "sub_code"):
-                    from ..core import motion_error
-
-                    raise motion_error(exc) from None
-                raise
+        with core.robot() as arm:
+            arm.low_level_command(signed180(q))
 
     def refresh(self, conn, msg):
         cmd = msg.parse(BaseCyclic_pb2.Command)
