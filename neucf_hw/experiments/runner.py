@@ -26,6 +26,7 @@ from typing import Callable, Optional, Sequence
 
 import numpy as np
 
+from ..arm import ArmTimeoutError
 from ..baseline.cubic import PolynomialController
 from ..beacons import BeaconKind, BeaconState, Visibility
 from ..neucf import EndEffectorState, NeuCFController, NeuCFParams
@@ -198,9 +199,9 @@ def go_to_start(world: World, start_cm: tuple[float, float], timeout_s: float = 
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         world.wait(0.05)
-        try:
-            result = arm.wait_motion(timeout_s=0.02)
-        except Exception:
+        try:  # a short wait: in lockstep nothing happens between two advances but the notification
+            result = arm.wait_motion(timeout_s=0.002)
+        except ArmTimeoutError:
             continue
         if not result.ok:
             raise RuntimeError(f"could not reach the start point {start_cm}: {result.abort_reason}")
