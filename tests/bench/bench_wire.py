@@ -117,6 +117,40 @@ def bench_ours(ws: WireServer, kind: str, calls: int, warmup: int) -> dict[str, 
     return summary(lat)
 
 
+def ours_client_process(host: str, tcp_port: int, udp_port: int, calls: int, warmup: int) -> None:
+    """Our client alone in its own process (as the official client runs), printing JSON latencies."""
+    from neucf_hw.kortex.router import Router
+    from neucf_hw.kortex.session import SessionManager
+    from neucf_hw.kortex.transport import TcpTransport, UdpTransport
+
+    out = {}
+    for kind in ("tcp", "udp"):
+        transport = TcpTransport(host, tcp_port) if kind == "tcp" else UdpTransport(host, udp_port)
+        router = Router(transport)
+        session = SessionManager(router)
+        session.create("admin", "admin")
+        for _ in range(warmup):
+            router.call(GET_ARM_STATE, response_type=Base_pb2.ArmStateInformation)
+        lat = []
+        for _ in range(calls):
+            t0 = time.perf_counter()
+            router.call(GET_ARM_STATE, response_type=Base_pb2.ArmStateInformation)
+            lat.append(time.perf_counter() - t0)
+        session.close()
+        router.close()
+        out[kind] = lat
+    print(json.dumps(out))
+
+
+def bench_ours_process(ws: WireServer, calls: int, warmup: int) -> dict[str, dict[str, float]]:
+    proc = subprocess.run([sys.executable, __file__, "--client-process", str(ws.tcp_port), str(ws.udp_port),
+                           str(calls), str(warmup)], capture_output=True, text=True, timeout=600)
+    if proc.returncode != 0:
+        raise RuntimeError(f"our client process failed: {proc.stderr.strip()[-800:]}")
+    data = json.loads(proc.stdout.strip().splitlines()[-1])
+    return {kind: summary(data[kind]) for kind in ("tcp", "udp")}
+
+
 def bench_official(ws: WireServer, calls: int, warmup: int) -> dict | str:
     api_path, python = os.environ.get("KORTEX_API_PATH"), os.environ.get("KORTEX_API_PYTHON")
     if not api_path or not python:
@@ -146,8 +180,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--calls", type=int, default=5000, help="timed round trips per client and transport")
     ap.add_argument("--warmup", type=int, default=200)
     ap.add_argument("--codec-frames", type=int, default=50000)
+    ap.add_argument("--client-process", nargs=4, type=int, metavar=("TCP", "UDP", "CALLS", "WARMUP"),
+                    help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     import logging
+
+    if args.client_process:
+        logging.disable(logging.WARNING)
+        ours_client_process("127.0.0.1", *args.client_process)
+        return 0
 
     logging.disable(logging.WARNING)
     import google.protobuf
@@ -162,17 +203,19 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\n2. round trip of Base.GetArmState, {args.calls} calls after {args.warmup} warm-up (microseconds)")
     rows = {}
     with WireServer() as ws:
-        for kind in ("tcp", "udp"):
-            rows[f"ours {kind}"] = bench_ours(ws, kind, args.calls, args.warmup)
+        for kind in ("tcp", "udp"):  # client and server share one process (and its GIL)
+            rows[f"ours {kind} (in-process)"] = bench_ours(ws, kind, args.calls, args.warmup)
+        for kind, row in bench_ours_process(ws, args.calls, args.warmup).items():
+            rows[f"ours {kind}"] = row  # own process, like the official client below
         official = bench_official(ws, args.calls, args.warmup)
     if isinstance(official, dict):
         for kind in ("tcp", "udp"):
             rows[f"official {kind}"] = official[kind]
-    print(f"   {'client':<14s} {'p50':>8s} {'p99':>8s} {'mean':>8s}")
+    print(f"   {'client':<26s} {'p50':>8s} {'p99':>8s} {'mean':>8s}")
     for name, s in rows.items():
-        print(f"   {name:<14s} {s['p50']:8.1f} {s['p99']:8.1f} {s['mean']:8.1f}")
+        print(f"   {name:<26s} {s['p50']:8.1f} {s['p99']:8.1f} {s['mean']:8.1f}")
     if isinstance(official, dict):
-        print("\n3. ratio ours / official (below 1: ours is faster)")
+        print("\n3. ratio ours / official, each client in its own process (below 1: ours is faster)")
         for kind in ("tcp", "udp"):
             o, r = rows[f"ours {kind}"], rows[f"official {kind}"]
             print(f"   {kind}: p50 {o['p50'] / r['p50']:.2f}   p99 {o['p99'] / r['p99']:.2f}   "
