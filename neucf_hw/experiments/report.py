@@ -27,8 +27,9 @@ def write_report(records: Sequence[dict], results: Sequence, out_dir: Path) -> l
         done_scenarios.add(scenario)
         stem = f"{scenario}_{setup}_r{repeat}"
         trajs = {name: (r.trajectory.t, r.trajectory.x, r.trajectory.y) for name, r in pair.items()}
-        cues = next(iter(pair.values())).cue_times
-        markers = {f"cue {i + 1}": t for i, t in enumerate(cues)}
+        # cues come after each controller's own movement onset, so each has its own times
+        markers = {f"cue {i + 1} ({name})": t for name, r in pair.items() for i, t in enumerate(r.cue_times)}
+        cues = pair["neucf"].cue_times if "neucf" in pair else next(iter(pair.values())).cue_times
         try:
             written.append(plots.plot_xy_time(trajs, plot_dir / f"{stem}_xy_t.png", title=stem, markers=markers))
             paths = {name: (r.trajectory.x, r.trajectory.y) for name, r in pair.items()}
