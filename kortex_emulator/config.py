@@ -1,10 +1,11 @@
 """Emulator configuration: defaults, a YAML/JSON file, then command-line overrides."""
 from __future__ import annotations
 
-import json
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any, Optional
+
+from neucf_hw.datafile import read_data_file
 
 
 @dataclass
@@ -36,17 +37,7 @@ class EmulatorConfig:
 
     @classmethod
     def from_file(cls, path: str | Path) -> "EmulatorConfig":
-        path = Path(path)
-        try:
-            text = path.read_text()
-        except OSError as exc:
-            raise ValueError(f"cannot read emulator config {path}: {exc}") from None
-        if path.suffix in (".yaml", ".yml"):
-            import yaml
-
-            data = yaml.safe_load(text) or {}
-        else:
-            data = json.loads(text)
+        data = read_data_file(path, "emulator config") or {}
         if not isinstance(data, dict):
             raise ValueError(f"{path}: expected a mapping at the top level")
         return cls.from_dict(data, source=str(path))

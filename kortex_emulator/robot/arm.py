@@ -50,7 +50,6 @@ from .kinematics import IKError, Kinematics, pose_to_se3
 from .model import (
     HOME_DEG,
     JOINT_ACCEL_LIMITS_DEG_S2,
-    JOINT_LIMITS_DEG,
     JOINT_SPEED_LIMITS_DEG_S,
     RETRACT_DEG,
     ZERO_DEG,

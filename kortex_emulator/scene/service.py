@@ -4,7 +4,6 @@ from __future__ import annotations
 import logging
 import math
 from concurrent import futures
-from typing import Optional
 
 import grpc
 

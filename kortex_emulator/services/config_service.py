@@ -58,7 +58,7 @@ class ConfigService:
                               Errors_pb2.ERROR_DEVICE, Errors_pb2.VALUE_IS_ABOVE_MAXIMUM)
         with self.core.lock:
             self.core.soft_twist_linear = float(value)
-            _set_linear_limit(self.arm, float(value))
+            self.arm.set_speed_limit(float(value))
         return Common_pb2.Empty()
 
     def read_all_devices(self, conn, msg):
@@ -107,29 +107,22 @@ class ConfigService:
         return DeviceConfig_pb2.PartNumberRevision(part_number_revision="A")
 
 
-def _set_linear_limit(arm, value: float) -> None:
-    setter = getattr(arm, "set_speed_limit", None)
-    if setter is not None:
-        setter(value)
-        return
-    from dataclasses import replace
-
-    arm.lim = replace(arm.lim, lin_v=value)
-    arm.config.speed_limit = value
-
-
 def register(table: ServiceTable, core: EmulatorCore) -> None:
     s = ConfigService(core)
-    table.register(uid("ControlConfig.GetKinematicHardLimits"), s.hard_limits)
-    table.register(uid("ControlConfig.GetKinematicSoftLimits"), s.soft_limits)
-    table.register(uid("ControlConfig.GetAllKinematicSoftLimits"), s.all_soft_limits)
-    table.register(uid("ControlConfig.SetTwistLinearSoftLimit"), s.set_twist_linear_soft_limit)
-    table.register(uid("DeviceManager.ReadAllDevices"), s.read_all_devices)
-    table.register(uid("DeviceConfig.GetDeviceType"), s.device_type)
-    table.register(uid("DeviceConfig.GetFirmwareVersion"), s.firmware_version)
-    table.register(uid("DeviceConfig.GetBootloaderVersion"), s.bootloader_version)
-    table.register(uid("DeviceConfig.GetModelNumber"), s.model_number)
-    table.register(uid("DeviceConfig.GetPartNumber"), s.part_number)
-    table.register(uid("DeviceConfig.GetSerialNumber"), s.serial_number)
-    table.register(uid("DeviceConfig.GetMACAddress"), s.mac_address)
-    table.register(uid("DeviceConfig.GetPartNumberRevision"), s.part_number_revision)
+    routes = {
+        "ControlConfig.GetKinematicHardLimits": s.hard_limits,
+        "ControlConfig.GetKinematicSoftLimits": s.soft_limits,
+        "ControlConfig.GetAllKinematicSoftLimits": s.all_soft_limits,
+        "ControlConfig.SetTwistLinearSoftLimit": s.set_twist_linear_soft_limit,
+        "DeviceManager.ReadAllDevices": s.read_all_devices,
+        "DeviceConfig.GetDeviceType": s.device_type,
+        "DeviceConfig.GetFirmwareVersion": s.firmware_version,
+        "DeviceConfig.GetBootloaderVersion": s.bootloader_version,
+        "DeviceConfig.GetModelNumber": s.model_number,
+        "DeviceConfig.GetPartNumber": s.part_number,
+        "DeviceConfig.GetSerialNumber": s.serial_number,
+        "DeviceConfig.GetMACAddress": s.mac_address,
+        "DeviceConfig.GetPartNumberRevision": s.part_number_revision,
+    }
+    for name, handler in routes.items():
+        table.register(uid(name), handler)

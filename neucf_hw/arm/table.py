@@ -6,13 +6,14 @@ It is read from the ``table_to_base`` block of a calibration file in calib/.
 """
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from ..datafile import read_data_file
 
 TABLE_SIZE_CM = (52.0, 47.0)
 START_CM = (26.0, 4.0)
@@ -121,20 +122,7 @@ class TableFrame:
 
 def load_table_frame(path: str | Path) -> TableFrame:
     """Read the ``table_to_base`` block of a calibration file (YAML or JSON)."""
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise TableFrameError(f"cannot read calibration file {path}: {exc.strerror or exc}") from None
-    try:
-        if path.suffix.lower() in (".yaml", ".yml"):
-            import yaml
-
-            data = yaml.safe_load(text)
-        else:
-            data = json.loads(text)
-    except Exception as exc:
-        raise TableFrameError(f"calibration file {path} is not valid {path.suffix.lstrip('.') or 'YAML/JSON'}: {exc}") from None
+    data = read_data_file(path, "calibration file", TableFrameError)
     if not isinstance(data, dict) or "table_to_base" not in data:
         raise TableFrameError(f"calibration file {path} has no 'table_to_base' block (W cm -> base m)")
     return TableFrame.from_mapping(data["table_to_base"], where=f"{path}: table_to_base")

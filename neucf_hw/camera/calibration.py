@@ -30,6 +30,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..arm.table import TableFrame
+from ..datafile import read_data_file
 from .errors import CalibrationError
 
 CORNER_ORDER = ("bottom_right", "bottom_left", "top_left", "top_right")
@@ -413,19 +414,7 @@ def save_calibration(cal: Calibration, path: str | Path) -> Path:
 
 def load_calibration(path: str | Path) -> Calibration:
     p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as e:
-        raise CalibrationError(f"cannot read calibration file {p}: {e.strerror or e}") from None
-    try:
-        if p.suffix.lower() == ".json":
-            data = json.loads(text)
-        else:
-            import yaml
-
-            data = yaml.safe_load(text)
-    except Exception as e:  # yaml.YAMLError, json.JSONDecodeError
-        raise CalibrationError(f"calibration file {p} is not valid {p.suffix.lstrip('.') or 'yaml'}: {e}") from None
+    data = read_data_file(p, "calibration file", CalibrationError)
     try:
         return calibration_from_dict(data)
     except CalibrationError as e:

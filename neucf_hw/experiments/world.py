@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import logging
 import time
-from typing import Optional, Sequence
+from typing import Optional
 
 from ..arm import ArmDriver, open_arm
 from ..beacons import BeaconState

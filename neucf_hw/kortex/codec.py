@@ -1,7 +1,7 @@
 """Frame codec shared by the client and the emulator: header words + payload <-> Frame bytes."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from google.protobuf.message import DecodeError, Message as PbMessage
 
@@ -41,7 +41,7 @@ def encode(header: HeaderFields, payload: bytes | PbMessage = b"") -> bytes:
     if len(payload) > MAX_PAYLOAD_LENGTH:
         raise ValueError(f"payload of {len(payload)} bytes does not fit the 24-bit length field")
     if header.payload_length != len(payload):
-        header = _replace_length(header, len(payload))
+        header = replace(header, payload_length=len(payload))
     fi, mi, si, pi = header.encode()
     frame = Frame_pb2.Frame()
     h = frame.header
@@ -67,12 +67,6 @@ def decode(data: bytes) -> Message:
             f"header announces a {header.payload_length}-byte payload but the frame carries {len(frame.payload)}"
         )
     return Message(header, frame.payload)
-
-
-def _replace_length(header: HeaderFields, length: int) -> HeaderFields:
-    from dataclasses import replace
-
-    return replace(header, payload_length=length)
 
 
 def request(uid: int, session_id: int, message_id: int, payload: bytes | PbMessage = b"", device_id: int = 0) -> bytes:
