@@ -21,7 +21,8 @@ from numpy.typing import NDArray
 
 from ..beacons import BeaconKind, BeaconState
 from .architecture import NeuCFFields, TargetCue
-from .governor import braking_envelope, rate_limit
+from .governor import braking_envelope, rate_limit, unload
+from .guard import guard_command
 from .params import NeuCFParams
 from .plant import ACT, FORCE, GOAL, POS, VEL, plant_matrices
 from .policy import (
@@ -128,8 +129,9 @@ class NeuCFController:
                 cut = (v_plan - v) * p.plant_time_scale  # model units
                 self.x[VEL] -= cut
                 df = p.plant.mass * cut / (n * p.plant.dt * p.plant_fraction)
-                self.x[FORCE] -= df
-                self.x[ACT] -= df
+                self.x[FORCE] = unload(self.x[FORCE], df)
+                self.x[ACT] = unload(self.x[ACT], df)
+            v = self._guard(v, pos, n * p.step_s)
             self._last_velocity = (float(v[0]), float(v[1]))
         out = ControlOutput(
             velocity_cm_s=self._last_velocity,
@@ -163,6 +165,24 @@ class NeuCFController:
             if g.steer_first and d > 1e-6:
                 toward = (goal - pos) / d
         return rate_limit(v, np.asarray(self._last_velocity), g.rate_accel_cm_s2, period_s, toward, g.steer_accel_cm_s2)
+
+    def _guard(self, v: Array, pos: Array, period_s: float) -> Array:
+        """The guarded command (guard.py); where it differs, the internal plant continues from it."""
+        target = None if self._target_cm is None else np.asarray(self._target_cm, dtype=float)
+        rate = self.params.governor.rate_accel_cm_s2
+        ramp = rate * period_s if rate > 0 else math.inf
+        g = guard_command(self.phase, v, np.asarray(self._last_velocity), pos, target,
+                          self.params.capture_radius_cm, ramp)
+        if np.any(g != v):
+            self.x[VEL] += (g - v) * self.params.plant_time_scale
+        return g
+
+    def _come_to_rest(self) -> None:
+        """The reach is over: the internal plant at rest where it is (no braking transient left
+        in its force and activation to be replayed as commands)."""
+        self.x[VEL] = 0.0
+        self.x[FORCE] = 0.0
+        self.x[ACT] = 0.0
 
     def _mark_events(self, targets: list[BeaconState], stop_present: bool, t: float) -> None:
         scene = {b.id: b.table_cm for b in targets}
@@ -275,6 +295,7 @@ class NeuCFController:
             if dists[k] < p.reach_tolerance_cm and speed < p.reach_speed_cm_s:
                 self.phase = Phase.REACHED
                 self._moving = False
+                self._come_to_rest()
                 self._reached_scene = {b.id: b.table_cm for b in targets}
                 self._capture_id = None
                 reach = False

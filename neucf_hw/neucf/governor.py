@@ -75,3 +75,18 @@ def rate_limit(v: Array, v_prev: Array, rate_accel: float, period_s: float, towa
     rest = math.sqrt(max(step * step - m * m, 0.0))
     a = float(np.hypot(*along))
     return v_prev + across + (along if a <= rest else along * (rest / a))
+
+
+def unload(state: Array, cut: Array) -> Array:
+    """``state`` (a force or activation) less ``cut``, but along the cut's direction never past zero.
+
+    Back-calculation anti-windup: what the governor cut from the command is taken out of the plant's
+    force and activation, so they stop pushing for it. Taken out in full, a cut larger than what
+    was loaded reverses them, and the plant then drives backwards (the reversal after a reach,
+    issue 10); with late, bunched control steps that feedback also loses stability."""
+    n = float(np.hypot(*cut))
+    if n < 1e-12:
+        return state
+    e = cut / n
+    along = float(state @ e)
+    return state - min(max(along, 0.0), n) * e

@@ -35,7 +35,8 @@ def _schedule(kind: str, rng: np.random.Generator):
 
 
 def closed_loop(kind: str, seed: int, duration: float = 16.0):
-    """Run a static reach; returns rows (t, position, command, phase, target) per control call."""
+    """Run a static reach; returns rows (t, measured position handed over, command, phase, target)
+    per control call, and the arm."""
     rng = np.random.default_rng(100 + seed)
     ctrl = NeuCFController(NeuCFParams(), seed=seed)
     arm = TwistArm(START, reset_acceleration=False)
@@ -50,7 +51,7 @@ def closed_loop(kind: str, seed: int, duration: float = 16.0):
         previous = arm.state()
         out = ctrl.step([target(1, *GOAL)], sample, t)
         cmd = out.velocity_cm_s
-        rows.append((t, arm.position.copy(), np.array(cmd), out.phase, out.target_cm))
+        rows.append((t, np.array(sample.position_cm), np.array(cmd), out.phase, out.target_cm))
     return rows, arm
 
 
@@ -60,7 +61,8 @@ def after_reached(rows):
 
 
 def away_from_target(rows) -> float:
-    """The largest command component pointing away from the selected target once reached (cm/s)."""
+    """The largest command component pointing away from the selected target once reached (cm/s),
+    from the position the controller was given (a stale sample is all it knows)."""
     worst = 0.0
     for _t, pos, cmd, _phase, tgt in after_reached(rows):
         if tgt is None:
