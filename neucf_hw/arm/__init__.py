@@ -42,20 +42,27 @@ def resolve_arm_url(url: Optional[str] = None) -> str:
     raise ValueError(f"no arm URL: pass one, set {ENV_URL}, or put arm_url in {config}")
 
 
+def check_arm_url(url: Optional[str] = None) -> ArmUrl:
+    """The resolved arm URL, parsed and checked against the known backends (nothing connects);
+    errors never show the password."""
+    parsed = parse_arm_url(resolve_arm_url(url))
+    if parsed.scheme not in BACKENDS:
+        raise ValueError(f"arm URL {parsed.redacted()!r}: unknown scheme {parsed.scheme!r}; known: "
+                         f"{', '.join(s + '://' for s in sorted(BACKENDS))}")
+    return parsed
+
+
 def open_arm(url: Optional[str] = None, calib: str | Path | TableFrame | None = None, **kwargs) -> ArmDriver:
     """Connect to the arm at ``url`` (see module docstring); ``calib`` gives the table frame."""
-    parsed = parse_arm_url(resolve_arm_url(url))
-    target = BACKENDS.get(parsed.scheme)
-    if target is None:
-        raise ValueError(f"unknown arm URL scheme {parsed.scheme!r}; known: {', '.join(sorted(BACKENDS))}")
-    module_name, cls_name = target.split(":")
+    parsed = check_arm_url(url)
+    module_name, cls_name = BACKENDS[parsed.scheme].split(":")
     cls = getattr(importlib.import_module(module_name), cls_name)
     table = calib if isinstance(calib, TableFrame) or calib is None else load_table_frame(calib)
     return cls(parsed, table=table, **kwargs)
 
 
 __all__ = [
-    "open_arm", "resolve_arm_url", "ArmDriver", "ArmInfo", "ArmLimits", "FeedbackSample", "MotionResult",
+    "open_arm", "check_arm_url", "resolve_arm_url", "ArmDriver", "ArmInfo", "ArmLimits", "FeedbackSample", "MotionResult",
     "MAX_SPEED_CM_S", "ArmError", "ArmCommandError", "ArmConnectionError", "ArmFaultError", "ArmMotionAborted",
     "ArmSessionError", "ArmTimeoutError", "TableFrame", "TableFrameError", "load_table_frame", "ArmUrl",
     "parse_arm_url", "BACKENDS",

@@ -18,6 +18,7 @@ from ..kortex.transport import TcpTransport, UdpTransport
 from ..pb import Base_pb2, BaseCyclic_pb2, Common_pb2, ControlConfig_pb2, Errors_pb2, ProductConfiguration_pb2
 from .driver import ArmDriver, ArmInfo, ArmLimits, FeedbackSample, MotionResult, MAX_SPEED_CM_S
 from .errors import ArmCommandError, ArmConnectionError, ArmTimeoutError, ArmMotionAborted, translate
+from .monitor import CommandMonitor
 from .table import TableFrame
 from .url import ArmUrl
 
@@ -55,6 +56,7 @@ class KortexArm(ArmDriver):
         # velocity streaming and its watchdog
         self._last_velocity_t = 0.0
         self._streaming = False
+        self.monitor = CommandMonitor(self.options.accel_limit_cm_s2)
         self._watchdog_stop = threading.Event()
         self._watchdog = threading.Thread(target=self._watch, name="arm-watchdog", daemon=True)
         self._position_cache: tuple[float, tuple[float, float]] = (0.0, (math.nan, math.nan))
@@ -182,7 +184,7 @@ class KortexArm(ArmDriver):
                 self._router.call(uid("Base.Stop"), timeout=1.0)
             except KortexError:
                 pass
-        self._streaming = False
+        self._end_stream()
         self._closed = True
         if self._router is not None and self._router.connected and self._action_sub:
             try:
@@ -315,12 +317,12 @@ class KortexArm(ArmDriver):
         return handle
 
     def _execute(self, action: Base_pb2.Action, wait: bool, timeout_s: float) -> Optional[MotionResult]:
-        self._streaming = False
+        self._end_stream()
         self._call("Base.ExecuteAction", action, motion=True)
         return self.wait_motion(timeout_s) if wait else None
 
     def home(self, timeout_s: float = 60.0) -> MotionResult:
-        self._streaming = False
+        self._end_stream()
         actions = self._call("Base.ReadAllActions", Base_pb2.RequestedActionType(action_type=Base_pb2.REACH_JOINT_ANGLES),
                              Base_pb2.ActionList)
         home = next((a for a in actions.action_list if a.name == HOME_ACTION), None)
@@ -399,7 +401,10 @@ class KortexArm(ArmDriver):
         if speed > self.max_speed_cm_s:
             scale = self.max_speed_cm_s / speed
             vx_cm_s, vy_cm_s = vx_cm_s * scale, vy_cm_s * scale
-        vx_cm_s, vy_cm_s = self._keep_on_table(vx_cm_s, vy_cm_s)
+        asked = self.monitor.apply((vx_cm_s, vy_cm_s))
+        vx_cm_s, vy_cm_s = self._keep_on_table(*asked)
+        if (vx_cm_s, vy_cm_s) != asked:
+            self.monitor.reset((vx_cm_s, vy_cm_s))
         vx, vy = self.table.velocity_to_base(vx_cm_s, vy_cm_s)
         cmd = Base_pb2.TwistCommand(reference_frame=Common_pb2.CARTESIAN_REFERENCE_FRAME_BASE)
         cmd.twist.linear_x, cmd.twist.linear_y = vx, vy
@@ -425,7 +430,7 @@ class KortexArm(ArmDriver):
         period = self.options.watchdog_ms / 1000.0
         while not self._watchdog_stop.wait(min(0.02, period / 4)):
             if self._streaming and time.monotonic() - self._last_velocity_t > period:
-                self._streaming = False
+                self._end_stream()
                 log.warning("no velocity command for %.0f ms: stopping the arm", self.options.watchdog_ms)
                 try:
                     if self._router is not None and self._router.connected:
@@ -433,12 +438,17 @@ class KortexArm(ArmDriver):
                 except KortexError as exc:
                     log.error("watchdog could not stop the arm: %s", exc)
 
-    def stop(self) -> None:
+    def _end_stream(self) -> None:
+        """No velocity stream any more: the arm is brought to rest by what follows (Stop, an action)."""
         self._streaming = False
+        self.monitor.reset()
+
+    def stop(self) -> None:
+        self._end_stream()
         self._call("Base.Stop")
 
     def estop(self) -> None:
-        self._streaming = False
+        self._end_stream()
         self._call("Base.ApplyEmergencyStop")
 
     def clear_faults(self) -> None:

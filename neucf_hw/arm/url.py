@@ -7,11 +7,16 @@ Options (all validated; unknown ones are rejected with the expected form):
   rpc_timeout_s          per-call timeout (default 5)
   watchdog_ms            client watchdog: stop the arm when velocity commands stop for this long (default 300)
   retries                reconnection attempts after a lost connection (default 3)
+  accel_limit_cm_s2      command monitor: a velocity stream's change is kept within this Cartesian
+                         acceleration (default 50, the arm's; 0 turns the monitor off)
 """
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from urllib.parse import parse_qsl, unquote, urlsplit
+
+from ..limits import CARTESIAN_ACCEL_CM_S2
 
 FORM = "kortex://USER:PASSWORD@HOST[:PORT][?option=value&...]"
 DEFAULT_PORT = 10000
@@ -26,12 +31,15 @@ class ArmOptions:
     rpc_timeout_s: float = 5.0
     watchdog_ms: int = 300
     retries: int = 3
+    accel_limit_cm_s2: float = CARTESIAN_ACCEL_CM_S2
 
 
 _OPTION_TYPES = {"udp_port": int, "session_timeout_ms": int, "connection_timeout_ms": int,
-                 "rpc_timeout_s": float, "watchdog_ms": int, "retries": int}
+                 "rpc_timeout_s": float, "watchdog_ms": int, "retries": int,
+                 "accel_limit_cm_s2": float}
 _RANGES = {"udp_port": (0, 65535), "session_timeout_ms": (100, 3_600_000), "connection_timeout_ms": (50, 600_000),
-           "rpc_timeout_s": (0.01, 600.0), "watchdog_ms": (20, 60_000), "retries": (0, 100)}
+           "rpc_timeout_s": (0.01, 600.0), "watchdog_ms": (20, 60_000), "retries": (0, 100),
+           "accel_limit_cm_s2": (0.0, 1000.0)}
 
 
 @dataclass(frozen=True)
@@ -47,21 +55,30 @@ class ArmUrl:
         return f"{self.scheme}://{self.username}:***@{self.host}:{self.port}"
 
 
+def redact_url(url: str) -> str:
+    """``url`` with any password replaced by ``***`` (for messages and logs)."""
+    if not isinstance(url, str):
+        return repr(url)
+    return re.sub(r"(^|://)([^:/@]*):[^@/]*@", r"\1\2:***@", url)
+
+
 def parse_arm_url(url: str) -> ArmUrl:
+    """Parse and validate an arm URL; every error message shows the URL with its password hidden."""
     if not isinstance(url, str) or "://" not in url:
-        raise ValueError(f"arm URL {url!r} is not of the form {FORM}")
+        raise ValueError(f"arm URL {redact_url(url)!r} is not of the form {FORM}")
     parts = urlsplit(url)
+    shown = redact_url(url)
     if not parts.scheme:
-        raise ValueError(f"arm URL {url!r} has no scheme; expected {FORM}")
+        raise ValueError(f"arm URL {shown!r} has no scheme; expected {FORM}")
     host = parts.hostname
     if not host:
-        raise ValueError(f"arm URL {url!r} has no host; expected {FORM}")
+        raise ValueError(f"arm URL {shown!r} has no host; expected {FORM}")
     try:
         port = parts.port or DEFAULT_PORT
     except ValueError:
-        raise ValueError(f"arm URL {url!r} has an invalid port; expected {FORM}") from None
+        raise ValueError(f"arm URL {shown!r} has an invalid port; expected {FORM}") from None
     if parts.path not in ("", "/"):
-        raise ValueError(f"arm URL {url!r} has a path {parts.path!r}; expected {FORM}")
+        raise ValueError(f"arm URL {shown!r} has a path {parts.path!r}; expected {FORM}")
     username = unquote(parts.username) if parts.username else "admin"
     password = unquote(parts.password) if parts.password is not None else "admin"
     values = {}

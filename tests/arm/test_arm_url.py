@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import pytest
 
-from neucf_hw.arm import open_arm, parse_arm_url, resolve_arm_url
+from neucf_hw.arm import check_arm_url, open_arm, parse_arm_url, resolve_arm_url
 from neucf_hw.arm.url import ArmOptions
 
 
@@ -26,7 +26,7 @@ def test_defaults() -> None:
     ("kortex://", "no host"),
     ("kortex://h:99999", "invalid port"),
     ("kortex://h/path", "has a path"),
-    ("kortex://h?speed=3", "unknown option 'speed'.*known options: connection_timeout_ms"),
+    ("kortex://h?speed=3", "unknown option 'speed'.*known options: accel_limit_cm_s2, connection_timeout_ms"),
     ("kortex://h?retries=two", "retries='two'.*not a valid int"),
     ("kortex://h?rpc_timeout_s=abc", "not a valid float"),
     ("kortex://h?watchdog_ms=10", r"outside \[20, 60000\]"),
@@ -39,8 +39,20 @@ def test_bad_urls_name_the_problem(url: str, message: str) -> None:
 
 
 def test_unknown_scheme() -> None:
-    with pytest.raises(ValueError, match="unknown arm URL scheme 'serial'"):
+    with pytest.raises(ValueError, match="unknown scheme 'serial'; known: kortex://"):
         open_arm("serial://127.0.0.1")
+    with pytest.raises(ValueError, match="unknown scheme 'http'") as err:
+        check_arm_url("http://admin:secret@127.0.0.1")
+    assert "secret" not in str(err.value)
+
+
+@pytest.mark.parametrize("url", ["kortex://admin:s3cret@h:99999", "kortex://admin:s3cret@h/path",
+                                 "kortex://admin:s3cret@h?bogus=1", "kortex://admin:s3cret@h?retries=x",
+                                 "kortex://admin:s3cret@h?watchdog_ms=1", "admin:s3cret@h"])
+def test_url_errors_never_echo_the_password(url) -> None:
+    with pytest.raises(ValueError) as err:
+        check_arm_url(url)
+    assert "s3cret" not in str(err.value)
 
 
 def test_resolution_order(tmp_path, monkeypatch) -> None:

@@ -159,8 +159,9 @@ class DriverContract:
         assert rig.go_to(arm, *CENTRE, speed_cm_s=self.speed).ok
         v = 5.0 * self.scale
         start = arm.feedback().position_cm
-        for _ in range(int(RATE_HZ)):  # 1 s at 40 Hz
-            assert arm.set_velocity(v, 0.0) == pytest.approx((v, 0.0))
+        for k in range(int(RATE_HZ)):  # 1 s at 40 Hz; the command monitor ramps the step at 50 cm/s^2
+            sent = arm.set_velocity(v, 0.0)
+            assert sent[0] == pytest.approx(min(v, 1.25 * (k + 1)), rel=0.02) and sent[1] == 0.0
             rig.advance(1 / RATE_HZ)
         fb = arm.feedback()
         assert fb.velocity_cm_s[0] == pytest.approx(v, rel=0.1) and abs(fb.velocity_cm_s[1]) < 0.1 * v
@@ -234,7 +235,9 @@ class DriverContract:
 
     def test_set_velocity_above_limit_is_scaled(self, rig: Rig, arm) -> None:
         assert rig.go_to(arm, CENTRE[0] - 12 * self.scale, CENTRE[1] - 12 * self.scale, speed_cm_s=self.speed).ok
-        sent = arm.set_velocity(30.0, 40.0)  # 50 cm/s asked
+        with rig.open(accel_limit_cm_s2=0) as raw:  # the command monitor off: the cap alone
+            sent = raw.set_velocity(30.0, 40.0)  # 50 cm/s asked
+            raw.stop()
         assert sent == pytest.approx((15.0, 20.0))  # 25 cm/s, direction kept
         if not rig.is_emulator:
             arm.stop()
