@@ -12,7 +12,6 @@ environment variable, then the ``arm_url`` key of the config file (``$NEUCF_CONF
 from __future__ import annotations
 
 import importlib
-import os
 from pathlib import Path
 from typing import Optional
 
@@ -21,25 +20,17 @@ from .errors import (ArmCommandError, ArmConnectionError, ArmError, ArmFaultErro
                      ArmSessionError, ArmTimeoutError)
 from .table import TableFrame, TableFrameError, load_table_frame
 from .url import ArmUrl, parse_arm_url
+from ..settings import ENV_CONFIG, ENV_URL, config_path, configured_arm_url
 
 BACKENDS: dict[str, str] = {"kortex": "neucf_hw.arm.kortex_arm:KortexArm"}
-ENV_URL = "NEUCF_ARM_URL"
-ENV_CONFIG = "NEUCF_CONFIG"
 
 
 def resolve_arm_url(url: Optional[str] = None) -> str:
-    if url:
-        return url
-    if os.environ.get(ENV_URL):
-        return os.environ[ENV_URL]
-    config = Path(os.environ.get(ENV_CONFIG, "neucf.yaml"))
-    if config.is_file():
-        import yaml
-
-        data = yaml.safe_load(config.read_text()) or {}
-        if isinstance(data, dict) and data.get("arm_url"):
-            return str(data["arm_url"])
-    raise ValueError(f"no arm URL: pass one, set {ENV_URL}, or put arm_url in {config}")
+    """The arm URL by the layers of ``neucf_hw.settings``; ValueError when none gives one."""
+    resolved = configured_arm_url(url)
+    if resolved is None:
+        raise ValueError(f"no arm URL: pass one, set {ENV_URL}, or put arm_url in {config_path()}")
+    return resolved
 
 
 def check_arm_url(url: Optional[str] = None) -> ArmUrl:

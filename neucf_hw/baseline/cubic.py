@@ -36,13 +36,12 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from neucf_hw.beacons import BeaconKind, BeaconState
+from ..beacons import BeaconKind, BeaconState
+from ..control import ControlOutput, EndEffectorState, Pace, Phase, register_controller
 
 log = logging.getLogger(__name__)
 
 Vec2 = tuple[float, float]
-
-PHASES = ("waiting", "moving", "stopping", "stopped", "reached")
 
 
 def cubic_time_scaling(t: float | np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -154,16 +153,6 @@ class StopProfile:
         return p, self.v0 * w**2
 
 
-@dataclass(frozen=True)
-class PolyOutput:
-    velocity_cm_s: Vec2
-    reference_cm: Vec2
-    phase: str
-    target_id: Optional[int]
-    target_cm: Optional[Vec2]
-    segment_end_s: Optional[float] = None  # when the current plan (segment or stop) ends
-
-
 def _nearest_target(beacons: Sequence[BeaconState], pos: np.ndarray) -> Optional[BeaconState]:
     cands = [b for b in beacons if b.present and b.kind is BeaconKind.TARGET]
     if not cands:
@@ -239,24 +228,22 @@ class PolynomialController:
         self._stop = StopProfile.plan(t, p, v, self.stop_decel, self.stop_time)
         self._segment = None
 
-    def _out(self, vel: np.ndarray, ref: np.ndarray, phase: str, end: Optional[float]) -> PolyOutput:
+    def _out(self, vel: np.ndarray, ref: np.ndarray, phase: Phase) -> ControlOutput:
         speed = float(np.linalg.norm(vel))
         if speed > self.max_speed:
             vel = vel * (self.max_speed / speed)
         self._last_cmd = np.asarray(vel, float)
         tgt = None if self._target_cm is None else (float(self._target_cm[0]), float(self._target_cm[1]))
-        return PolyOutput((float(vel[0]), float(vel[1])), (float(ref[0]), float(ref[1])), phase,
-                          self._target_id, tgt, end)
+        return ControlOutput((float(vel[0]), float(vel[1])), (float(ref[0]), float(ref[1])), phase,
+                             self._target_id, tgt)
 
     # -- main step ---------------------------------------------------------------------------
-    def step(
-        self,
-        beacons: Sequence[BeaconState],
-        ee_position_cm: Sequence[float],
-        ee_velocity_cm_s: Optional[Sequence[float]],
-        t: float,
-    ) -> PolyOutput:
-        pos = np.asarray(ee_position_cm, float).reshape(2)
+    def set_expected_outcome(self, beacon_id: int, value: float) -> None:
+        """The baseline picks the nearest target: expected outcomes do not enter it."""
+
+    def step(self, beacons: Sequence[BeaconState], ee: EndEffectorState, t: float) -> ControlOutput:
+        pos = np.asarray(ee.position_cm, float).reshape(2)
+        ee_velocity_cm_s = ee.velocity_cm_s
         present_stop = any(b.present and b.kind is BeaconKind.STOP for b in beacons)
 
         if present_stop and not self._stop_latched:
@@ -267,21 +254,21 @@ class PolynomialController:
         if self._stop is not None:
             ref, vel = self._stop.state(t)
             if t >= self._stop.t_end:
-                phase = "stopped" if self._stop_latched else "waiting"
+                phase = Phase.STOPPED if self._stop_latched else Phase.WAITING
                 if not self._stop_latched:  # target lost: ready to take a new one
                     self._stop = None
                     self._target_id = self._target_cm = None
-                return self._out(np.zeros(2), ref, phase, None)
-            return self._out(vel, ref, "stopping", self._stop.t_end)
+                return self._out(np.zeros(2), ref, phase)
+            return self._out(vel, ref, Phase.STOPPING)
 
         if self._stop_latched:  # stop before any motion
-            return self._out(np.zeros(2), pos, "stopped", None)
+            return self._out(np.zeros(2), pos, Phase.STOPPED)
 
         by_id = {b.id: b for b in beacons}
         if self._segment is None:
             goal = _nearest_target(beacons, pos)
             if goal is None:
-                return self._out(np.zeros(2), pos, "waiting", None)
+                return self._out(np.zeros(2), pos, Phase.WAITING)
             if self._start_t is None:
                 self._start_t = t
             self._plan_to(t, pos, self._velocity_state(ee_velocity_cm_s), goal)
@@ -298,7 +285,7 @@ class PolynomialController:
                     log.info("target %s lost at t=%.3f s, no other target: stopping", self._target_id, t)
                     self._begin_stop(t, pos, v)
                     ref, vel = self._stop.state(t)
-                    return self._out(vel, ref, "stopping", self._stop.t_end)
+                    return self._out(vel, ref, Phase.STOPPING)
                 log.info("re-planning at t=%.3f s: beacon %s -> %d", t, self._target_id, goal.id)
                 self._plan_to(t, pos, v, goal)
 
@@ -309,6 +296,14 @@ class PolynomialController:
         if t >= seg.t_end:
             if self._reached or float(np.linalg.norm(err)) <= self.tol:
                 self._reached = True
-                return self._out(np.zeros(2), ref, "reached", None)
-            return self._out(self.kp * err, ref, "moving", seg.t_end)
-        return self._out(vff + self.kp * err, ref, "moving", seg.t_end)
+                return self._out(np.zeros(2), ref, Phase.REACHED)
+            return self._out(self.kp * err, ref, Phase.MOVING)
+        return self._out(vff + self.kp * err, ref, Phase.MOVING)
+
+
+def _make(seed: int, pace: Pace, params: object) -> PolynomialController:
+    """The baseline runs in the pace setter's operating time (4 s when none is given)."""
+    return PolynomialController(duration_s=pace.duration_s or 4.0)
+
+
+register_controller("polynomial", _make)

@@ -7,6 +7,7 @@ the three argparse subcommands, each with ``set_defaults(handler=...)`` where
 from __future__ import annotations
 
 import argparse
+import sys
 import json
 import signal
 import threading
@@ -198,12 +199,19 @@ def _config(args: argparse.Namespace) -> DetectorConfig:
     return DetectorConfig(colors=colors_with(over))
 
 
+def _fail(message: object, code: int) -> int:
+    """One line on stderr (so ``--json > file`` stays valid), no traceback."""
+    print(f"neucf: {message}", file=sys.stderr)
+    return code
+
+
 def _run(fn: Any, *a: Any, **kw: Any) -> int:
     try:
         print(fn(*a, **kw))
-    except (CameraError, ValueError, OSError) as e:
-        print(f"error: {e}")
-        return 1
+    except ValueError as e:  # bad input: a file, a corner list, a colour range
+        return _fail(e, 2)
+    except (CameraError, OSError) as e:
+        return _fail(e, 1)
     return 0
 
 
@@ -216,17 +224,18 @@ def _cmd_detect(args: argparse.Namespace) -> int:
     try:
         cfg = _config(args)
     except ValueError as e:
-        print(f"error: {e}")
-        return 1
-    return _run(detect, args.image, args.calib, as_json=args.json, config=cfg, annotated=args.annotated)
+        return _fail(e, 2)
+    image = args.image_opt or args.image
+    if image is None:
+        return _fail("detect needs an image (positional or --image FILE)", 2)
+    return _run(detect, image, args.calib, as_json=args.json, config=cfg, annotated=args.annotated)
 
 
 def _cmd_serve(args: argparse.Namespace) -> int:
     try:
         cfg = _config(args)
     except ValueError as e:
-        print(f"error: {e}")
-        return 1
+        return _fail(e, 2)
     return _run(serve, args.source, args.calib, port=args.port, host=args.host, config=cfg)
 
 
@@ -251,7 +260,8 @@ def add_arguments(subparsers: Any) -> None:
     p.set_defaults(handler=_cmd_calibrate)
 
     p = subparsers.add_parser("detect", help="detect beacons in an image")
-    p.add_argument("image", help="image file (or a source URL: its first frame)")
+    p.add_argument("image", nargs="?", help="image file (or a source URL: its first frame)")
+    p.add_argument("--image", dest="image_opt", help="the same, as an option")
     p.add_argument("--calib", required=True, type=Path, help="calibration file")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.add_argument("--annotated", type=Path, help="write an annotated image here")

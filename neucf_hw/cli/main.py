@@ -5,6 +5,10 @@
     neucf calibrate / detect / camera serve     (camera tools)
     neucf bringup --arm URL ...    the lab checklist for a real arm
     neucf emulator ...             same as kortex-emulator
+
+Errors are one line on stderr: exit 2 for bad input (arguments, files, an output folder that
+holds another set), 1 for a failure at run time (the arm refused, a lost connection), 130 for
+Ctrl-C (completed runs are kept).
 """
 from __future__ import annotations
 
@@ -16,121 +20,139 @@ import time
 from pathlib import Path
 from typing import Iterator, Optional
 
-DEFAULT_OUT = Path("neucf_out")
+from .errors import CliError, guarded
+from .lab import add_world_arguments, open_world, prepare_output, progress_bar
+
+DEFAULT_SCENARIOS = "static_1,static_2,stop,switch_1,switch_2"
+LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
+log = logging.getLogger("neucf_hw.cli")
 
 
 def _setup_logging(level: str) -> None:
-    logging.basicConfig(level=getattr(logging, level.upper(), logging.WARNING),
-                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    numeric = getattr(logging, str(level).upper(), None)
+    if not isinstance(numeric, int):
+        raise CliError(f"--log-level {level!r} is not one of DEBUG, INFO, WARNING, ERROR", 2)
+    logging.basicConfig(level=numeric, format=LOG_FORMAT)
+    for h in logging.getLogger().handlers:  # the console shows the level asked for, even when
+        if h.level == logging.NOTSET:  # a run folder's log takes more
+            h.setLevel(numeric)
 
 
 @contextlib.contextmanager
-def _world(args) -> Iterator[object]:
-    """An embedded lockstep emulator (default) or the lab (--arm/--camera/--calib)."""
-    from ..experiments.world import EmulatorWorld, LabWorld
-
-    if args.arm:
-        if not (args.camera and args.calib):
-            raise SystemExit("neucf: with --arm, also give --camera SOURCE and --calib FILE")
-        world = LabWorld(args.arm, args.camera, args.calib)
-        try:
-            yield world
-        finally:
-            world.close()
-        return
-    from kortex_emulator.config import CameraConfig
-    from kortex_emulator.emulator import Emulator, loopback_config
-
-    # a 960x540 virtual camera keeps batches fast; detection is the same code at any size
-    cfg = loopback_config(camera=CameraConfig(width=960, height=540, fps=15.0))
-    with Emulator(cfg) as emu:
-        world = EmulatorWorld(emu.url, f"127.0.0.1:{emu.scene_port}", camera_fps=15.0)
-        try:
-            yield world
-        finally:
-            world.close()
+def _log_to_folder(out: Path) -> Iterator[None]:
+    """Every run folder keeps its own log (INFO and above, whatever the console shows)."""
+    handler = logging.FileHandler(out / "neucf.log")
+    handler.setFormatter(logging.Formatter(LOG_FORMAT))
+    handler.setLevel(logging.INFO)
+    root = logging.getLogger()
+    level = root.level
+    root.addHandler(handler)
+    root.setLevel(min(level, logging.INFO))
+    try:
+        yield
+    finally:
+        root.removeHandler(handler)
+        root.setLevel(level)
+        handler.close()
 
 
-def _progress(total: int, enabled: bool):
-    if not enabled:
-        return None, lambda: None
-    from tqdm import tqdm
+def _plan(args, default_scenarios: str):
+    from ..experiments.runner import ExperimentPlan
+    from ..experiments.scenarios import load_builtin, load_scenario
 
-    bar = tqdm(total=total, unit="trial", file=sys.stderr)
-
-    def step(label: str) -> None:
-        bar.set_postfix_str(label)
-        bar.update(1)
-
-    return step, bar.close
+    names = [n.strip() for n in (args.scenario or default_scenarios).split(",") if n.strip()]
+    scenarios = [load_scenario(n) if n.endswith((".yaml", ".yml", ".json")) else load_builtin(n) for n in names]
+    setups = None
+    if args.setups:
+        setups = {s.strip() for s in args.setups.split(",") if s.strip()}
+        known = {su.name for sc in scenarios for su in sc.setups}
+        if not setups <= known:
+            raise CliError(f"--setups: unknown setup(s) {', '.join(sorted(setups - known))}; "
+                           f"the scenarios have {', '.join(sorted(known))}", 2)
+    return ExperimentPlan(scenarios, repeats=args.repeats, setups=setups)
 
 
 def cmd_experiments(args, default_scenarios: str) -> int:
     from ..experiments.report import tables_markdown
-    from ..experiments.runner import ExperimentPlan, run_experiments
-    from ..experiments.scenarios import ScenarioError, load_builtin, load_scenario
+    from ..experiments.runner import run_experiments
 
-    names = [n.strip() for n in (args.scenario or default_scenarios).split(",") if n.strip()]
-    try:
-        scenarios = [load_scenario(n) if n.endswith((".yaml", ".yml", ".json")) else load_builtin(n) for n in names]
-    except (ScenarioError, OSError, KeyError, ValueError) as exc:
-        print(f"neucf: {exc}", file=sys.stderr)
-        return 2
-    plan = ExperimentPlan(scenarios, repeats=args.repeats,
-                          setups=set(args.setups.split(",")) if args.setups else None)
-    out = Path(args.out)
+    plan = _plan(args, default_scenarios)
+    out = prepare_output(args)
     t0 = time.perf_counter()
-    step, close = _progress(plan.trials(), not args.no_progress)
-    try:
-        with _world(args) as world:
-            records = run_experiments(world, plan, out, progress=step)
-    finally:
-        close()
+    with _log_to_folder(out), progress_bar(plan.trials(), not args.no_progress) as (step, say):
+        with open_world(args, say) as world:
+            try:
+                records = run_experiments(world, plan, out, progress=step, plots=args.plots)
+            except KeyboardInterrupt:
+                raise CliError(f"interrupted: the completed runs are kept in {out}", 130) from None
     wall = time.perf_counter() - t0
     print(tables_markdown(records))
     print()
     peak = max((r["peak_speed_cm_s"] for r in records), default=0.0)
     print(f"{len(records)} runs in {wall:.1f} s wall; peak tool speed {peak:.2f} cm/s; results in {out}/results.json, "
-          f"tables in {out}/tables.md, plots in {out}/plots/")
+          f"tables in {out}/tables.md, plots in {out}/plots/, log in {out}/neucf.log")
     return 0
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="neucf", description="NeuCF reaching on a Kinova Gen3-lite (real or emulated)")
-    p.add_argument("--log-level", default="WARNING")
+    p.add_argument("--log-level", default="WARNING", help="DEBUG, INFO, WARNING (default) or ERROR")
     sub = p.add_subparsers(dest="command")
-
-    def world_args(sp):
-        sp.add_argument("--out", default=str(DEFAULT_OUT), help=f"output folder (default ./{DEFAULT_OUT})")
-        sp.add_argument("--arm", help="arm URL for a real arm, e.g. kortex://admin:admin@192.168.1.10 "
-                                      "(default: an embedded emulator in lockstep)")
-        sp.add_argument("--camera", help="camera source URL with --arm, e.g. v4l2:///dev/video0")
-        sp.add_argument("--calib", help="calibration file with --arm (calib/NAME.yaml)")
-        sp.add_argument("--no-progress", action="store_true", help="no progress bar")
-        sp.add_argument("--setups", help="only these setup names, comma-separated (e.g. A,B)")
-
     run = sub.add_parser("run", help="the main job: static_1 with both controllers on the emulator")
-    world_args(run)
+    add_world_arguments(run)
     run.add_argument("--scenario", help="scenario names or files (default static_1)")
-    run.add_argument("--repeats", type=int, default=1)
+    run.add_argument("--repeats", type=_positive_int, default=1)
     exp = sub.add_parser("experiments", help="the paper's scenarios x setups x repeats x controllers")
-    world_args(exp)
-    exp.add_argument("--scenario", help="comma-separated: static_1,static_2,stop,switch_1,switch_2 (default all) "
-                                        "or scenario files")
-    exp.add_argument("--repeats", type=int, default=3)
+    add_world_arguments(exp)
+    exp.add_argument("--scenario", help=f"comma-separated: {DEFAULT_SCENARIOS} (default all) or scenario files")
+    exp.add_argument("--repeats", type=_positive_int, default=3)
 
     from ..camera.cli import add_arguments as camera_arguments
+    from .bringup import add_arguments as bringup_arguments
 
     camera_arguments(sub)
-    try:
-        from .bringup import add_arguments as bringup_arguments
-
-        bringup_arguments(sub)
-    except ImportError:  # pragma: no cover - during development only
-        pass
+    bringup_arguments(sub)
     emu = sub.add_parser("emulator", help="run the Gen3-lite emulator (same as kortex-emulator)", add_help=False)
     emu.add_argument("rest", nargs=argparse.REMAINDER)
+    for sp in sub.choices.values():  # --log-level also after the sub-command
+        if sp is not emu and "--log-level" not in sp._option_string_actions:
+            sp.add_argument("--log-level", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
     return p
+
+
+def _fill_from_settings(args) -> None:
+    """--arm, --camera and --calib from NEUCF_ARM_URL and the config file where not given."""
+    from ..settings import config_value, configured_arm_url
+
+    if hasattr(args, "arm") and not args.arm:
+        args.arm = configured_arm_url(None)
+    for name in ("camera", "calib"):
+        if hasattr(args, name) and getattr(args, name) is None:
+            setattr(args, name, config_value(name))
+
+
+def _dispatch(parser: argparse.ArgumentParser, args) -> int:
+    _setup_logging(args.log_level)
+    _fill_from_settings(args)
+    if args.command == "run":
+        return cmd_experiments(args, "static_1")
+    if args.command == "experiments":
+        return cmd_experiments(args, DEFAULT_SCENARIOS)
+    func = getattr(args, "handler", None) or getattr(args, "func", None)
+    if func is None:
+        parser.print_help()
+        return 2
+    return int(func(args) or 0)
 
 
 def main(argv: Optional[list[str]] = None) -> int:
@@ -140,19 +162,11 @@ def main(argv: Optional[list[str]] = None) -> int:
 
         return emulator_main(argv[1:])
     parser = build_parser()
-    args = parser.parse_args(argv)
-    _setup_logging(args.log_level)
-    if args.command is None:
-        args = parser.parse_args(["run", *argv])
-    if args.command == "run":
-        return cmd_experiments(args, "static_1")
-    if args.command == "experiments":
-        return cmd_experiments(args, "static_1,static_2,stop,switch_1,switch_2")
-    func = getattr(args, "handler", None) or getattr(args, "func", None)
-    if func is None:
+    if not argv:  # a bare `neucf` explains itself instead of running anything
         parser.print_help()
         return 2
-    return int(func(args) or 0)
+    args = parser.parse_args(argv)
+    return guarded(lambda: _dispatch(parser, args))
 
 
 if __name__ == "__main__":

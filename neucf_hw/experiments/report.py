@@ -13,8 +13,17 @@ from .tables import build_tables, to_markdown, write_tables
 log = logging.getLogger(__name__)
 
 
-def write_report(records: Sequence[dict], results: Sequence, out_dir: Path) -> list[Path]:
+PLOT_CHOICES = ("examples", "all", "none")
+
+
+def write_report(records: Sequence[dict], results: Sequence, out_dir: Path, plots: str = "examples") -> list[Path]:
+    """Tables, and plots: ``examples`` (the first setup and repeat of each scenario), ``all`` (every
+    setup and repeat) or ``none``."""
+    if plots not in PLOT_CHOICES:
+        raise ValueError(f"plots must be one of {PLOT_CHOICES}, got {plots!r}")
     written = list(write_tables(records, out_dir, with_paper=True))
+    if plots == "none":
+        return written
     plot_dir = out_dir / "plots"
     plot_dir.mkdir(exist_ok=True)
     by_key = {}
@@ -22,35 +31,46 @@ def write_report(records: Sequence[dict], results: Sequence, out_dir: Path) -> l
         by_key.setdefault((r.scenario, r.setup, r.repeat), {})[r.controller] = r
     done_scenarios = set()
     for (scenario, setup, repeat), pair in sorted(by_key.items()):
-        if scenario in done_scenarios:
+        if plots == "examples" and scenario in done_scenarios:
             continue  # one example trial per scenario (the first setup, first repeat)
         done_scenarios.add(scenario)
-        stem = f"{scenario}_{setup}_r{repeat}"
+        written.extend(_plot_cell(scenario, setup, repeat, pair, plot_dir))
+    return written
+
+
+def _plot_cell(scenario: str, setup: str, repeat: int, pair: dict, plot_dir: Path) -> list[Path]:
+    """x(t)/y(t), top-down paths and, for each controller with a field, its activity, of one cell."""
+    stem = f"{scenario}_{setup}_r{repeat}"
+    written: list[Path] = []
+    try:
         trajs = {name: (r.trajectory.t, r.trajectory.x, r.trajectory.y) for name, r in pair.items()}
         # cues come after each controller's own movement onset, so each has its own times
         markers = {f"cue {i + 1} ({name})": t for name, r in pair.items() for i, t in enumerate(r.cue_times)}
-        cues = pair["neucf"].cue_times if "neucf" in pair else next(iter(pair.values())).cue_times
-        try:
-            written.append(plots.plot_xy_time(trajs, plot_dir / f"{stem}_xy_t.png", title=stem, markers=markers))
-            paths = {name: (r.trajectory.x, r.trajectory.y) for name, r in pair.items()}
-            beacons = _beacons_for_plot(pair)
-            written.append(plots.plot_paths_topdown(paths, plot_dir / f"{stem}_paths.png", beacons=beacons, title=stem))
-            neucf = pair.get("neucf")
-            if neucf is not None and neucf.trajectory.activity:
-                act = np.stack(neucf.trajectory.activity, axis=1)
-                m = {"target onset": neucf.target_onset_s}
-                if neucf.movement_onset_s is not None:
-                    m["movement onset"] = neucf.movement_onset_s
-                label = "stop cue" if scenario == "stop" else "switch cue"
-                for i, t in enumerate(cues):
-                    m[label if i == 0 else f"{label} {i + 1}"] = t
-                written.append(plots.plot_activity(act, neucf.trajectory.t, plot_dir / f"{stem}_activity.png",
-                                                   markers=m, title=f"{stem} reach planning field"))
-                written.append(plots.plot_activity(act, neucf.trajectory.t, plot_dir / f"{stem}_activity_surface.png",
-                                                   markers=m, surface=True, title=f"{stem} reach planning field"))
-        except Exception:
-            log.exception("plotting %s failed", stem)
+        written.append(plots.plot_xy_time(trajs, plot_dir / f"{stem}_xy_t.png", title=stem, markers=markers))
+        paths = {name: (r.trajectory.x, r.trajectory.y) for name, r in pair.items()}
+        written.append(plots.plot_paths_topdown(paths, plot_dir / f"{stem}_paths.png",
+                                                beacons=_beacons_for_plot(pair), title=stem))
+        fields = {name: r for name, r in pair.items() if r.trajectory.activity}
+        for name, r in fields.items():  # one such controller keeps the plain name
+            written.extend(_plot_activity(scenario, stem if len(fields) == 1 else f"{stem}_{name}", r, plot_dir))
+    except Exception:
+        log.exception("plotting %s failed", stem)
     return written
+
+
+def _plot_activity(scenario: str, stem: str, r, plot_dir: Path) -> list[Path]:
+    """The reach planning field's activity as an image and a surface, with the trial's events."""
+    act = np.stack(r.trajectory.activity, axis=1)
+    m = {"target onset": r.target_onset_s}
+    if r.movement_onset_s is not None:
+        m["movement onset"] = r.movement_onset_s
+    label = "stop cue" if scenario == "stop" else "switch cue"
+    for i, t in enumerate(r.cue_times):
+        m[label if i == 0 else f"{label} {i + 1}"] = t
+    title = f"{stem} reach planning field"
+    return [plots.plot_activity(act, r.trajectory.t, plot_dir / f"{stem}_activity.png", markers=m, title=title),
+            plots.plot_activity(act, r.trajectory.t, plot_dir / f"{stem}_activity_surface.png", markers=m,
+                                surface=True, title=title)]
 
 
 def _beacons_for_plot(pair) -> list:

@@ -16,6 +16,8 @@ from .scenarios import BeaconEvent
 
 log = logging.getLogger(__name__)
 
+LOCKSTEP_WATCHDOG_MS = 60_000
+
 
 class World:
     arm: ArmDriver
@@ -68,7 +70,9 @@ class EmulatorWorld(World):
             camera_height_cm=info.camera_height_cm or None)
         self._pipeline_cls = BeaconPipeline
         self.pipeline = BeaconPipeline(self.calib)
-        self.arm = open_arm(arm_url)
+        # lockstep: emulated time stands still between the runner's steps, however long the host
+        # takes, so the driver's wall-clock watchdog must not stop the arm in between
+        self.arm = open_arm(arm_url + ("&" if "?" in arm_url else "?") + f"watchdog_ms={LOCKSTEP_WATCHDOG_MS}")
         self._last_frame_t = -1e9
         self._states: list[BeaconState] = []
         self._time = state.time_s  # emulator time moves only in wait(), so it is known here
@@ -141,6 +145,7 @@ class LabWorld(World):
             raise
         self._prompt, self._ask, self._on_event = prompt, ask, on_event
         self._t0 = time.monotonic()
+        self._tick: Optional[float] = None
         self._states: list[BeaconState] = []
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -166,11 +171,21 @@ class LabWorld(World):
         return time.monotonic() - self._t0
 
     def wait(self, seconds: float) -> None:
-        time.sleep(max(0.0, seconds))
+        """Sleep until the next tick of a fixed-rate schedule (``seconds`` after the last tick),
+        so the control rate does not sag by each step's own compute time; a loop that fell more
+        than a period behind starts a new schedule from now instead of bunching its steps."""
+        now = time.monotonic()
+        tick = self._tick + seconds if self._tick is not None else now + seconds
+        if tick < now - seconds:
+            log.debug("control loop %.0f ms behind its schedule: resynchronised", 1000 * (now - tick))
+            tick = now
+        time.sleep(max(0.0, tick - now))
+        self._tick = tick
 
     def reset(self) -> None:
         self._prompt("Clear the table of beacons, then press Enter")
         self._ask()
+        self._tick = None
         with self._lock:
             self.pipeline = self._pipeline_cls(self.calib, self.source)
             self._states = []

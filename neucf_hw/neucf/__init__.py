@@ -6,6 +6,15 @@ from .params import InputParams, NeuCFParams
 from .plant import PlantParams
 from .recorder import TrialRecorder
 from .states import ControlOutput, EndEffectorState, Phase
+from ..control import Pace, register_controller
+
+
+def _make(seed: int, pace: Pace, params: object) -> NeuCFController:
+    """NeuCF sets its own pace (its fields and plant); ``pace`` does not enter it."""
+    return NeuCFController(params if isinstance(params, NeuCFParams) else NeuCFParams(), seed=seed)
+
+
+register_controller("neucf", _make)
 
 __all__ = [
     "ControlOutput",

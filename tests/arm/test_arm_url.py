@@ -65,6 +65,9 @@ def test_resolution_order(tmp_path, monkeypatch) -> None:
     assert resolve_arm_url() == "kortex://from-env"
     assert resolve_arm_url("kortex://from-arg") == "kortex://from-arg"
     monkeypatch.delenv("NEUCF_ARM_URL")
-    config.write_text("other: 1\n")
+    config.write_text("camera: v4l2:///dev/video0\n")
     with pytest.raises(ValueError, match="no arm URL"):
+        resolve_arm_url()
+    config.write_text("other: 1\n")
+    with pytest.raises(ValueError, match="unknown key.*'other'.*known: arm_url, camera, calib"):
         resolve_arm_url()

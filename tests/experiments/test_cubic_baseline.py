@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 
+from neucf_hw.control import EndEffectorState
 from neucf_hw.baseline.cubic import (PolynomialController, cubic_time_scaling,
                                      cubic_with_initial_velocity)
 from neucf_hw.beacons import BeaconKind, BeaconState, Visibility
@@ -24,7 +25,7 @@ def run(ctrl, scene, t_end=36.0, dt=0.02, start=(26.0, 4.0), lag=0.0):
     log = []
     for k in range(int(round(t_end / dt)) + 1):
         t = k * dt
-        out = ctrl.step(scene(t), tuple(p), tuple(v), t)
+        out = ctrl.step(scene(t), EndEffectorState(tuple(p), tuple(v)), t)
         cmd = np.array(out.velocity_cm_s)
         v = cmd if lag == 0 else v + (cmd - v) * dt / lag
         log.append((t, p[0], p[1], math.hypot(*cmd), out.phase, out.target_id))
@@ -121,9 +122,9 @@ def test_default_stop_lasts_stop_time():
 
 def test_waiting_then_stop_before_motion():
     ctrl = PolynomialController(10.0)
-    out = ctrl.step([], (26, 4), (0, 0), 0.0)
+    out = ctrl.step([], EndEffectorState((26, 4), (0, 0)), 0.0)
     assert out.phase == "waiting" and out.velocity_cm_s == (0.0, 0.0)
-    out = ctrl.step([beacon(2, S_KIND, (10, 20))], (26, 4), (0, 0), 0.1)
+    out = ctrl.step([beacon(2, S_KIND, (10, 20))], EndEffectorState((26, 4), (0, 0)), 0.1)
     assert out.phase == "stopped"
 
 

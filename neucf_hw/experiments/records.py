@@ -1,0 +1,198 @@
+"""A trial's trajectory and result, its JSON record, and the output folder they are kept in.
+
+Results are written as they come: each finished run's trajectory file and the whole
+``results.json`` are replaced atomically (temporary file, then rename), so an interrupted set
+keeps every completed run and never leaves a half-written file.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from .metrics import compute_record_metrics
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file in the same folder and a rename."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", newline="") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+@dataclass
+class Trajectory:
+    t: list[float] = field(default_factory=list)
+    x: list[float] = field(default_factory=list)
+    y: list[float] = field(default_factory=list)
+    vx: list[float] = field(default_factory=list)
+    vy: list[float] = field(default_factory=list)
+    cmd_vx: list[float] = field(default_factory=list)
+    cmd_vy: list[float] = field(default_factory=list)
+    phase: list[str] = field(default_factory=list)
+    activity: list[np.ndarray] = field(default_factory=list)
+
+    def add(self, t, pos, vel, cmd, phase, activity=None) -> None:
+        self.t.append(t)
+        self.x.append(pos[0])
+        self.y.append(pos[1])
+        self.vx.append(vel[0])
+        self.vy.append(vel[1])
+        self.cmd_vx.append(cmd[0])
+        self.cmd_vy.append(cmd[1])
+        self.phase.append(phase)
+        if activity is not None:
+            self.activity.append(np.asarray(activity, dtype=np.float32))
+
+    def write_csv(self, path: Path) -> None:
+        buf = io.StringIO()
+        w = csv.writer(buf)
+        w.writerow(["t_s", "x_cm", "y_cm", "vx_cm_s", "vy_cm_s", "cmd_vx_cm_s", "cmd_vy_cm_s", "phase"])
+        for row in zip(self.t, self.x, self.y, self.vx, self.vy, self.cmd_vx, self.cmd_vy, self.phase):
+            w.writerow([f"{row[0]:.4f}", *(f"{v:.4f}" for v in row[1:7]), row[7]])
+        write_atomic(path, buf.getvalue())
+
+
+@dataclass
+class TrialResult:
+    scenario: str
+    setup: str
+    repeat: int
+    controller: str
+    trajectory: Trajectory
+    target_cm: Optional[tuple[float, float]]
+    stopped: bool
+    movement_onset_s: Optional[float]
+    movement_end_s: Optional[float]
+    cue_times: list[float]
+    target_onset_s: float
+    reached_id: Optional[int]
+    wall_s: float
+    placed: list = field(default_factory=list)  # (kind, (x, y), label) of every placed beacon
+    removed_ids: list = field(default_factory=list)
+
+    @property
+    def operating_time_s(self) -> Optional[float]:
+        if self.movement_onset_s is None or self.movement_end_s is None:
+            return None
+        return self.movement_end_s - self.movement_onset_s
+
+
+def record_of(result: TrialResult, trajectory_file: str) -> dict:
+    tr = result.trajectory
+    rec = {"scenario": result.scenario, "setup": result.setup, "repeat": result.repeat,
+           "controller": result.controller,
+           "target_cm": list(result.target_cm) if result.target_cm is not None else None}
+    metrics = compute_record_metrics(tr.t, tr.x, tr.y, result.target_cm)
+    rec.update(metrics)
+    rec["error_norm_cm"] = metrics.get("error_cm")
+    rec["error_cm"] = [metrics.get("error_x_cm"), metrics.get("error_y_cm")]
+    speeds = np.hypot(tr.vx, tr.vy) if tr.t else np.zeros(1)
+    rec["peak_speed_cm_s"] = float(np.max(speeds))
+    rec["peak_command_cm_s"] = float(np.max(np.hypot(tr.cmd_vx, tr.cmd_vy))) if tr.t else 0.0
+    rec["stopped"] = bool(result.stopped)
+    rec["reached_id"] = result.reached_id
+    rec["removed_ids"] = result.removed_ids
+    rec["switched"] = bool(result.removed_ids) and result.reached_id is not None \
+        and result.reached_id not in result.removed_ids
+    rec["movement_onset_s"] = result.movement_onset_s
+    rec["operating_time_s"] = result.operating_time_s
+    rec["cue_times_s"] = result.cue_times
+    rec["wall_s"] = result.wall_s
+    rec["trajectory"] = trajectory_file
+    return _jsonable(rec)
+
+
+def _jsonable(value):
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, (np.floating, float)):
+        v = float(value)
+        return None if not math.isfinite(v) else v
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
+class OutputFolderError(ValueError):
+    """The output folder cannot take this set (bad input: exit 2)."""
+
+
+SET_FILES = ("results.json", "tables.md", "tables.csv", "tables.json", "neucf.log")
+
+
+def holds_a_set(out: Path) -> bool:
+    return (out / "results.json").exists() or any((out / "trajectories").glob("*.csv"))
+
+
+def prepare_out_dir(out: Path, force: bool = False) -> Path:
+    """Make ``out`` ready for a new set: refused when it is a file, when a parent is a file, or when
+    it holds another set (unless ``force``, which removes that set's files first)."""
+    if out.exists() and not out.is_dir():
+        raise OutputFolderError(f"output folder {out} is a file")
+    for parent in out.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise OutputFolderError(f"output folder {out}: {parent} is a file, not a folder")
+            break
+    if holds_a_set(out):
+        if not force:
+            raise OutputFolderError(f"output folder {out} holds another experiment set (results.json); "
+                                    f"choose another --out, or add --force to replace it")
+        for name in SET_FILES:
+            (out / name).unlink(missing_ok=True)
+        for sub, pattern in (("trajectories", "*.csv"), ("plots", "*.png")):
+            for f in (out / sub).glob(pattern):
+                f.unlink()
+    (out / "trajectories").mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def fresh_out_dir(base: Path, stamp: str) -> Path:
+    """A new sub-folder of ``base`` named by ``stamp`` (with -2, -3... if taken)."""
+    candidate, n = base / stamp, 1
+    while candidate.exists():
+        n += 1
+        candidate = base / f"{stamp}-{n}"
+    return candidate
+
+
+class ResultsStore:
+    """The output folder of one set, written as runs finish (see the module docstring)."""
+
+    def __init__(self, out_dir: Path) -> None:
+        self.out_dir = out_dir
+        self.traj_dir = out_dir / "trajectories"
+        self.traj_dir.mkdir(parents=True, exist_ok=True)
+        self.records: list[dict] = []
+        self.results: list = []
+
+    def add(self, result: "TrialResult") -> dict:
+        name = f"{result.scenario}_{result.setup}_r{result.repeat}_{result.controller}.csv"
+        result.trajectory.write_csv(self.traj_dir / name)
+        rec = record_of(result, f"trajectories/{name}")
+        self.records.append(rec)
+        self.results.append(result)
+        write_atomic(self.out_dir / "results.json", json.dumps(self.records, indent=2))
+        return rec
+
+    def finish(self, plots: str = "examples") -> None:
+        """Tables and plots of what was kept (also after an interruption)."""
+        from .report import write_report
+
+        write_report(self.records, self.results, self.out_dir, plots=plots)
