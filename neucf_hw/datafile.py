@@ -22,4 +22,12 @@ def read_data_file(path: str | Path, what: str, error: type[Exception] = ValueEr
 
         return yaml.safe_load(text)
     except Exception as exc:  # json.JSONDecodeError, yaml.YAMLError
-        raise error(f"{what} {path} is not valid {'json' if is_json else 'yaml'}: {exc}") from None
+        raise error(f"{what} {path} is not valid {'json' if is_json else 'yaml'}: {_one_line(exc)}") from None
+
+
+def _one_line(exc: Exception) -> str:
+    """A parser's complaint as one line: the problem and where (YAML's own text spans lines)."""
+    problem, mark = getattr(exc, "problem", None), getattr(exc, "problem_mark", None)
+    if problem and mark is not None:
+        return f"{problem} at line {mark.line + 1}, column {mark.column + 1}"
+    return " ".join(str(exc).split())

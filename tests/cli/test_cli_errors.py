@@ -1,0 +1,177 @@
+"""Bad input and interruptions on the command line (issue 10): one clear line on stderr, the right
+exit code, no traceback, no password in any message, nothing lost or half-written."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from kortex_emulator.emulator import Emulator, loopback_config
+from neucf_hw.cli.main import main as neucf
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def closed_port() -> int:
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+@pytest.fixture(scope="module")
+def emulator():
+    emu = Emulator(loopback_config(lockstep=True)).start()
+    yield emu
+    emu.stop()
+
+
+@pytest.fixture(scope="module")
+def lab_calib(tmp_path_factory, emulator):
+    import yaml
+
+    from neucf_hw.camera.cli import calibrate
+
+    calib = tmp_path_factory.mktemp("calib") / "lab.yaml"
+    calibrate(source=f"emulator://127.0.0.1:{emulator.scene_port}", auto=True, out=calib)
+    data = yaml.safe_load(calib.read_text())
+    data["table_to_base"] = {"matrix": emulator.core.table.matrix.tolist(), "plane_z_m": emulator.core.table.plane_z}
+    calib.write_text(yaml.safe_dump(data))
+    return calib
+
+
+def run_cli(capsys, *argv) -> tuple[int, str, str]:
+    code = neucf(list(argv))
+    out, err = capsys.readouterr()
+    print(f"| `neucf {' '.join(argv)}` | {err.strip().splitlines()[-1] if err.strip() else ''} | {code} |",
+          file=sys.__stdout__)
+    return code, out, err
+
+
+def one_line(err: str) -> str:
+    lines = [ln for ln in err.strip().splitlines() if ln.strip()]
+    assert "Traceback" not in err
+    assert lines, "no message"
+    return lines[-1]
+
+
+def test_wrong_password_is_one_line_and_never_echoed(capsys, emulator, lab_calib, tmp_path) -> None:
+    url = f"kortex://admin:n0tright@127.0.0.1:{emulator.port}?udp_port=0"
+    code, _, err = run_cli(capsys, "run", "--arm", url, "--camera", f"emulator://127.0.0.1:{emulator.scene_port}",
+                           "--calib", str(lab_calib), "--out", str(tmp_path / "o"), "--no-progress")
+    assert code == 1 and "INVALID_PASSWORD" in one_line(err) and "n0tright" not in err
+
+
+def test_closed_port(capsys, emulator, lab_calib, tmp_path) -> None:
+    url = f"kortex://admin:admin@127.0.0.1:{closed_port()}?udp_port=0&retries=0&connection_timeout_ms=500"
+    code, _, err = run_cli(capsys, "experiments", "--arm", url, "--camera",
+                           f"emulator://127.0.0.1:{emulator.scene_port}", "--calib", str(lab_calib),
+                           "--out", str(tmp_path / "o"), "--no-progress")
+    assert code == 1 and "refused" in one_line(err).lower()
+
+
+def test_bad_calibration_file(capsys, emulator, tmp_path) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("affine: [1, 2\n")
+    code, _, err = run_cli(capsys, "run", "--arm", f"kortex://admin:admin@127.0.0.1:{emulator.port}", "--camera",
+                           f"emulator://127.0.0.1:{emulator.scene_port}", "--calib", str(bad),
+                           "--out", str(tmp_path / "o"), "--no-progress")
+    assert code == 2 and "bad.yaml" in one_line(err)
+
+
+def test_other_scheme_fails_at_the_url_check(capsys, tmp_path) -> None:
+    code, _, err = run_cli(capsys, "run", "--arm", "http://admin:s3cret@127.0.0.1", "--camera", "file:///x",
+                           "--calib", "nope.yaml", "--out", str(tmp_path / "o"))
+    line = one_line(err)
+    assert code == 2 and "unknown scheme 'http'" in line and "s3cret" not in err
+
+
+@pytest.mark.parametrize("argv, expect", [
+    (["run", "--repeats", "0"], "must be at least 1"),
+    (["run", "--setups", "Z", "--no-progress"], "unknown setup(s) Z"),
+    (["run", "--log-level", "LOUD", "--no-progress"], "LOUD"),
+])
+def test_bad_arguments_exit_2(capsys, tmp_path, argv, expect) -> None:
+    with pytest.raises(SystemExit) as ex:  # argparse's own errors (usage line + message)
+        if argv[1] == "--repeats":
+            neucf(argv + ["--out", str(tmp_path / "o")])
+            raise AssertionError("accepted --repeats 0")
+        raise SystemExit(neucf(argv + ["--out", str(tmp_path / "o")]))
+    err = capsys.readouterr().err
+    print(f"| `neucf {' '.join(argv)}` | {err.strip().splitlines()[-1]} | {ex.value.code} |", file=sys.__stdout__)
+    assert ex.value.code == 2 and expect in err and "Traceback" not in err
+
+
+def test_file_as_out_parent_and_a_folder_with_another_set(capsys, tmp_path) -> None:
+    f = tmp_path / "afile"
+    f.write_text("x")
+    code, _, err = run_cli(capsys, "run", "--out", str(f / "sub"), "--no-progress")
+    assert code == 2 and "is a file" in one_line(err)
+    used = tmp_path / "used"
+    (used / "trajectories").mkdir(parents=True)
+    (used / "results.json").write_text("[]")
+    code, _, err = run_cli(capsys, "run", "--out", str(used), "--no-progress")
+    assert code == 2 and "--force" in one_line(err)
+    assert (used / "results.json").read_text() == "[]"  # nothing touched
+
+
+def test_bare_neucf_prints_help_and_writes_nothing(capsys, tmp_path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert neucf([]) == 2
+    assert "usage: neucf" in capsys.readouterr().out
+    assert not (tmp_path / "neucf_out").exists()
+
+
+def test_log_level_after_the_sub_command_and_arm_url_from_the_environment(capsys, tmp_path, monkeypatch) -> None:
+    monkeypatch.setenv("NEUCF_ARM_URL", f"kortex://admin:hidden@127.0.0.1:{closed_port()}?retries=0")
+    code, _, err = run_cli(capsys, "run", "--log-level", "ERROR", "--camera", "file:///nonexistent",
+                           "--calib", str(tmp_path / "missing.yaml"), "--out", str(tmp_path / "o"))
+    assert code == 2 and "missing.yaml" in one_line(err) and "hidden" not in err  # the lab path was taken
+
+
+def test_camera_errors_go_to_stderr(capsys, tmp_path) -> None:
+    code, out, err = run_cli(capsys, "detect", "--image", str(tmp_path / "no.png"), "--calib",
+                             str(tmp_path / "no.yaml"), "--json")
+    assert code in (1, 2) and out == "" and one_line(err).startswith("neucf:")
+
+
+def test_closed_stdin_on_the_lab_path(emulator, lab_calib, tmp_path) -> None:
+    url = f"kortex://admin:admin@127.0.0.1:{emulator.port}"
+    proc = subprocess.run([sys.executable, "-m", "neucf_hw.cli.main", "run", "--arm", url, "--camera",
+                           f"emulator://127.0.0.1:{emulator.scene_port}", "--calib", str(lab_calib),
+                           "--out", str(tmp_path / "o"), "--no-progress"],
+                          stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=120, cwd=REPO)
+    print(f"| lab path, stdin closed | {proc.stderr.strip().splitlines()[-1]} | {proc.returncode} |")
+    assert proc.returncode == 2 and "standard input is closed" in proc.stderr and "Traceback" not in proc.stderr
+    assert "Clear the table of beacons, then press Enter" in proc.stderr  # the prompt, on its own line
+
+
+def test_ctrl_c_keeps_completed_runs(tmp_path) -> None:
+    out = tmp_path / "set"
+    proc = subprocess.Popen([sys.executable, "-m", "neucf_hw.cli.main", "experiments", "--scenario", "static_1",
+                             "--setups", "A", "--repeats", "3", "--out", str(out), "--no-progress"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO,
+                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    results = out / "results.json"
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline and proc.poll() is None:
+        if results.exists() and len(json.loads(results.read_text())) >= 1:
+            break
+        time.sleep(0.2)
+    assert proc.poll() is None, proc.communicate()
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    print(f"| Ctrl-C during `neucf experiments` | {err.strip().splitlines()[-1]} | {proc.returncode} |")
+    assert proc.returncode == 130 and "Traceback" not in err and "completed runs are kept" in err
+    kept = json.loads(results.read_text())
+    assert 1 <= len(kept) < 6 and all(r["path_length_cm"] > 0 for r in kept)
+    assert (out / "tables.md").is_file() and all((out / r["trajectory"]).is_file() for r in kept)
+    assert (out / "neucf.log").is_file()

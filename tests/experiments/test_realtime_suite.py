@@ -1,0 +1,116 @@
+"""The real-time suite (issue 10): the lab path a real arm takes (driver, sockets, the camera read
+on its own thread, a fixed-rate 40 Hz loop), against the emulator in real time standing in for the
+lab, with a CPU hog running beside it. Every run ends within 1 cm of its target (stop: halted),
+the tool stays below 12 cm/s, and no command points away from the target once it was reached."""
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from kortex_emulator.config import CameraConfig
+from kortex_emulator.emulator import Emulator, loopback_config
+from neucf_hw.camera.cli import calibrate
+from neucf_hw.experiments.runner import record_of, run_trial
+from neucf_hw.experiments.scenarios import load_builtin
+from neucf_hw.experiments.world import LabWorld
+from neucf_hw.pb import neucf_scene_pb2 as pb, neucf_scene_pb2_grpc as pbg
+
+pytestmark = pytest.mark.slow
+
+PEAK_CM_S = 12.0  # at today's pace (runs of about 10 s)
+
+
+@pytest.fixture(scope="module")
+def cpu_hog():
+    """One busy process beside the test (the host loaded as on a lab PC doing other work)."""
+    hog = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    yield hog
+    hog.kill()
+    hog.wait()
+
+
+@pytest.fixture(scope="module")
+def lab(tmp_path_factory, cpu_hog):
+    import grpc
+    import yaml
+
+    cfg = loopback_config(lockstep=False, camera=CameraConfig(width=960, height=540, fps=15.0))
+    with Emulator(cfg) as emu:
+        target = f"127.0.0.1:{emu.scene_port}"
+        calib = tmp_path_factory.mktemp("lab") / "lab.yaml"
+        calibrate(source=f"emulator://{target}", auto=True, out=calib)
+        data = yaml.safe_load(calib.read_text())
+        data["table_to_base"] = {"matrix": emu.core.table.matrix.tolist(), "plane_z_m": emu.core.table.plane_z}
+        calib.write_text(yaml.safe_dump(data))
+        channel = grpc.insecure_channel(target)
+        scene = pbg.SceneStub(channel)
+
+        def operator(event):  # places and removes the balls when the runner says NOW
+            if event.action == "place":
+                kind = pb.TARGET if event.kind.value == "target" else pb.STOP
+                scene.PlaceBeacon(pb.PlaceBeaconRequest(kind=kind, x_cm=event.position_cm[0],
+                                                        y_cm=event.position_cm[1], id=event.id))
+            elif event.action == "move":
+                scene.MoveBeacon(pb.MoveBeaconRequest(id=event.id, x_cm=event.position_cm[0],
+                                                      y_cm=event.position_cm[1]))
+            elif event.action == "remove":
+                scene.RemoveBeacon(pb.BeaconId(id=event.id))
+
+        world = LabWorld(emu.url, f"emulator://{target}?mode=stream", str(calib), prompt=lambda m: None,
+                         ask=lambda: scene.ClearBeacons(pb.Empty()), on_event=operator)
+        try:
+            yield world
+        finally:
+            world.close()
+            channel.close()
+
+
+def reversal_after_reached(result) -> float:
+    """The largest commanded speed away from the reached target after 'reached' (cm/s)."""
+    tr = result.trajectory
+    if result.target_cm is None or "reached" not in tr.phase:
+        return 0.0
+    k = tr.phase.index("reached")
+    worst = 0.0
+    for x, y, cx, cy in zip(tr.x[k:], tr.y[k:], tr.cmd_vx[k:], tr.cmd_vy[k:]):
+        e = np.array(result.target_cm) - (x, y)
+        n = float(np.hypot(*e))
+        if n > 1e-6:
+            worst = max(worst, -float(np.dot((cx, cy), e / n)))
+    return worst
+
+
+def check_run(result) -> dict:
+    rec = record_of(result, "x.csv")
+    print(f"{result.scenario}/{result.setup}: error {rec.get('error_norm_cm')}, stopped {rec['stopped']}, "
+          f"peak {rec['peak_speed_cm_s']:.2f} cm/s, away after reached {reversal_after_reached(result):.3f} cm/s")
+    assert rec["peak_speed_cm_s"] < PEAK_CM_S
+    assert reversal_after_reached(result) <= 1e-6
+    return rec
+
+
+@pytest.mark.parametrize("name", ["static_1", "static_2", "stop", "switch_1", "switch_2"])
+def test_scenario_in_real_time_under_load(lab, name: str) -> None:
+    sc = load_builtin(name)
+    setup = sc.setups[0]
+    result = run_trial(lab, sc, setup, 1, "neucf", seed=1)
+    rec = check_run(result)
+    if setup.expected.stop:
+        assert rec["stopped"]
+    else:
+        assert rec["reached_id"] == setup.expected.reach_id
+        assert math.hypot(*rec["error_cm"]) < 1.0
+
+
+def test_six_static_1_runs_under_load_end_within_half_a_centimetre(lab) -> None:
+    sc = load_builtin("static_1")
+    errors = []
+    for repeat in range(1, 7):
+        rec = check_run(run_trial(lab, sc, sc.setup("A"), repeat, "neucf", seed=repeat))
+        errors.append(math.hypot(*rec["error_cm"]))
+    print("static_1 A, six real-time runs under load: errors", [f"{e:.3f}" for e in errors], "cm")
+    assert max(errors) < 0.5
