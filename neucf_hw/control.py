@@ -99,5 +99,4 @@ def make_controller(name: str, seed: int = 0, pace: Pace = Pace(), params: objec
 
 def _load_builtin() -> None:
     """The built-in controllers register themselves on import (imported lazily: no cycle)."""
-    if "neucf" not in _REGISTRY:
-        from . import baseline, neucf  # noqa: F401
+    from . import baseline, neucf  # noqa: F401

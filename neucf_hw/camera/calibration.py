@@ -30,7 +30,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..arm.table import TableFrame
-from ..datafile import read_data_file
+from ..datafile import read_data_file, write_atomic
 from .errors import CalibrationError
 
 CORNER_ORDER = ("bottom_right", "bottom_left", "top_left", "top_right")
@@ -402,13 +402,13 @@ def save_calibration(cal: Calibration, path: str | Path) -> Path:
     if not d["name"]:
         d["name"] = p.stem
     if p.suffix.lower() == ".json":
-        p.write_text(json.dumps(d, indent=2) + "\n")
+        write_atomic(p, json.dumps(d, indent=2) + "\n")
     else:
         import yaml
 
         header = ("# neucf-hw camera calibration: pixel -> table frame W (cm).\n"
                   "# Corner order: bottom-right (W origin), bottom-left, top-left[, top-right].\n")
-        p.write_text(header + yaml.safe_dump(d, sort_keys=False, default_flow_style=None))
+        write_atomic(p, header + yaml.safe_dump(d, sort_keys=False, default_flow_style=None))
     return p
 
 

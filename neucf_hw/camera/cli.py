@@ -22,7 +22,7 @@ from .annotate import draw_beacons, draw_calibration
 from .calibration import CORNER_ORDER, Calibration, calibrate_from_corners, load_calibration, save_calibration
 from .corners import find_table_corners
 from .detect import BeaconDetector, DetectorConfig, colors_with, parse_hsv_range
-from .errors import CameraError
+from .errors import CalibrationError, CameraError
 from .sources import read_one
 from .tracking import BeaconTracker
 
@@ -90,11 +90,25 @@ def calibrate(source: str | None = None, image: str | Path | None = None, corner
     out_p = Path(out)
     cal = calibrate_from_corners(c, table, (img.shape[1], img.shape[0]),
                                  source=source if source is not None else str(image),
-                                 name=name or out_p.stem, focal_px=focal_px, camera_height_cm=camera_height_cm)
+                                 name=name or out_p.stem, focal_px=focal_px, camera_height_cm=camera_height_cm,
+                                 table_to_base=_kept_table_to_base(out_p))
     save_calibration(cal, out_p)
     png = out_p.with_suffix(".png")
     cv2.imwrite(str(png), draw_calibration(img, cal))
     return summary(cal) + note + f"\nwrote {out_p} and {png}"
+
+
+def _kept_table_to_base(out: Path):
+    """The table_to_base block of the file being replaced (the arm's calibration outlives a new
+    camera calibration); None when there is no such file or block."""
+    if not out.is_file():
+        return None
+    from ..datafile import read_data_file
+    from .calibration import _validate_table_to_base
+
+    data = read_data_file(out, "calibration file", CalibrationError)
+    block = data.get("table_to_base") if isinstance(data, dict) else None
+    return None if block is None else _validate_table_to_base(block)
 
 
 CONFIRM_TOLERANCE_PX = 10.0

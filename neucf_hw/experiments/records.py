@@ -10,27 +10,14 @@ import csv
 import io
 import json
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
 
 import numpy as np
 
+from ..datafile import write_atomic
 from .metrics import compute_record_metrics
-
-
-def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder and a rename."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", newline="") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 @dataclass
@@ -43,9 +30,11 @@ class Trajectory:
     cmd_vx: list[float] = field(default_factory=list)
     cmd_vy: list[float] = field(default_factory=list)
     phase: list[str] = field(default_factory=list)
+    target_x: list[float] = field(default_factory=list)  # the controller's selected target as it
+    target_y: list[float] = field(default_factory=list)  # sees it (nan: none)
     activity: list[np.ndarray] = field(default_factory=list)
 
-    def add(self, t, pos, vel, cmd, phase, activity=None) -> None:
+    def add(self, t, pos, vel, cmd, phase, activity=None, target=None) -> None:
         self.t.append(t)
         self.x.append(pos[0])
         self.y.append(pos[1])
@@ -54,15 +43,20 @@ class Trajectory:
         self.cmd_vx.append(cmd[0])
         self.cmd_vy.append(cmd[1])
         self.phase.append(phase)
+        self.target_x.append(math.nan if target is None else target[0])
+        self.target_y.append(math.nan if target is None else target[1])
         if activity is not None:
             self.activity.append(np.asarray(activity, dtype=np.float32))
 
     def write_csv(self, path: Path) -> None:
         buf = io.StringIO()
         w = csv.writer(buf)
-        w.writerow(["t_s", "x_cm", "y_cm", "vx_cm_s", "vy_cm_s", "cmd_vx_cm_s", "cmd_vy_cm_s", "phase"])
-        for row in zip(self.t, self.x, self.y, self.vx, self.vy, self.cmd_vx, self.cmd_vy, self.phase):
-            w.writerow([f"{row[0]:.4f}", *(f"{v:.4f}" for v in row[1:7]), row[7]])
+        w.writerow(["t_s", "x_cm", "y_cm", "vx_cm_s", "vy_cm_s", "cmd_vx_cm_s", "cmd_vy_cm_s", "phase",
+                    "target_x_cm", "target_y_cm"])
+        for row in zip(self.t, self.x, self.y, self.vx, self.vy, self.cmd_vx, self.cmd_vy, self.phase,
+                       self.target_x, self.target_y):
+            w.writerow([f"{row[0]:.4f}", *(f"{v:.4f}" for v in row[1:7]), row[7],
+                        *("" if math.isnan(v) else f"{v:.4f}" for v in row[8:])])
         write_atomic(path, buf.getvalue())
 
 

@@ -104,7 +104,8 @@ class SettleDetector:
             return False
         self._since = now if self._since is None else self._since
         self.end = now if self.end is None else self.end
-        return script.done and now >= script.last_cue + self.view_s and now - self._since >= self.hold_s
+        shown = now >= script.last_cue + self.view_s - 1e-9  # the camera has had time to show the last cue
+        return script.done and shown and now - self._since >= self.hold_s
 
 
 @dataclass
@@ -131,7 +132,7 @@ def _control_step(world: World, ctrl, script: EventScript, view: BeaconView, bas
     if out.target_cm is not None:
         st.target_cm = out.target_cm
     sent = arm.set_velocity(*out.velocity_cm_s)
-    traj.add(now, fb.position_cm, fb.velocity_cm_s, sent, out.phase.value, out.activity)
+    traj.add(now, fb.position_cm, fb.velocity_cm_s, sent, out.phase.value, out.activity, out.target_cm)
     if st.onset is None and (out.phase is Phase.MOVING or fb.speed_cm_s > 1.0):
         st.onset = now
     if out.phase in TERMINAL_PHASES:

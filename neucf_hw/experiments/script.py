@@ -42,7 +42,7 @@ def scene_id_near(layout: Layout, position_cm, within_cm: float = 6.0) -> Option
 class EventScript:
     """Events fire at ``t`` from the trial start, or ``t`` after movement onset (``after_onset``);
     ``id: selected`` resolves to the target the controller is reaching for when the event fires.
-    Cue times are the trial times at which events after the start fired."""
+    Cue times are the trial times at which the events scheduled after the start fired."""
 
     def __init__(self, events: Sequence[BeaconEvent]) -> None:
         self.events = list(events)
@@ -82,7 +82,8 @@ class EventScript:
             self.applied.add(i)
             if e.action == "remove":
                 self.removed.append(e.id)
-            if t > 1e-9 and (not self.cues or self.cues[-1] != round(t, 3)):
+            is_cue = e.t > 1e-9 or e.after_onset  # the events at the start set the scene; later ones are cues
+            if is_cue and (not self.cues or self.cues[-1] != round(t, 3)):
                 self.cues.append(round(t, 3))
             fired.append(e)
         return fired

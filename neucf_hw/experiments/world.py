@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import logging
 import time
+from dataclasses import replace
 from typing import Optional
 
 from ..arm import ArmDriver, open_arm
@@ -121,6 +122,15 @@ class EmulatorWorld(World):
             self._channel.close()
 
 
+def on_world_clock(states: list[BeaconState], frame_t: float, now: float) -> list[BeaconState]:
+    """Beacon states with ``last_seen`` moved from the camera's clock (a V4L2 source stamps frames
+    with time.monotonic(), the emulator's camera with its own clock, which drops lag under load)
+    to the world's, taking the newest frame as seen at ``now``: the staleness of what the camera
+    saw is then judged on one clock."""
+    offset = now - frame_t
+    return [replace(b, last_seen=b.last_seen + offset) for b in states]
+
+
 class LabWorld(World):
     """A real arm and camera in real time. Beacon events are prompted to the operator, who places
     and removes the balls; the camera is read on its own thread so the 40 Hz control loop never
@@ -164,8 +174,9 @@ class LabWorld(World):
             if obs is None:
                 time.sleep(0.005)
                 continue
+            states = on_world_clock(obs.beacons, obs.frame.t, self.now())
             with self._lock:
-                self._states = obs.beacons
+                self._states = states
 
     def now(self) -> float:
         return time.monotonic() - self._t0

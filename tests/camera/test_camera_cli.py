@@ -63,9 +63,10 @@ def test_argparse_wiring(frame, capsys):
     args = parser.parse_args(["detect", str(path), "--calib", str(d / "p.yaml"), "--json"])
     assert args.handler(args) == 0
     args = parser.parse_args(["detect", str(path), "--calib", str(d / "missing.yaml")])
-    assert args.handler(args) == 1
-    printed = capsys.readouterr().out
-    assert '"color": "orange"' in printed and "error: cannot read calibration file" in printed
+    assert args.handler(args) == 2  # bad input
+    printed = capsys.readouterr()
+    assert '"color": "orange"' in printed.out and "neucf: cannot read calibration file" in printed.err
+    assert "cannot read" not in printed.out  # errors on stderr: `--json > file` stays valid
     args = parser.parse_args(["camera", "serve", "--source", "v4l2:///dev/video99", "--calib", str(d / "p.yaml")])
-    assert args.handler(args) == 1
-    assert "/dev/video99 does not exist" in capsys.readouterr().out
+    assert args.handler(args) == 1  # the device, at run time
+    assert "/dev/video99 does not exist" in capsys.readouterr().err

@@ -70,14 +70,17 @@ def lab(tmp_path_factory, cpu_hog):
 
 
 def reversal_after_reached(result) -> float:
-    """The largest commanded speed away from the reached target after 'reached' (cm/s)."""
+    """The largest commanded speed away from the selected target (as the controller saw it, from
+    the measured position it was given) after 'reached' (cm/s)."""
     tr = result.trajectory
-    if result.target_cm is None or "reached" not in tr.phase:
+    if "reached" not in tr.phase:
         return 0.0
     k = tr.phase.index("reached")
     worst = 0.0
-    for x, y, cx, cy in zip(tr.x[k:], tr.y[k:], tr.cmd_vx[k:], tr.cmd_vy[k:]):
-        e = np.array(result.target_cm) - (x, y)
+    for x, y, cx, cy, gx, gy in zip(tr.x[k:], tr.y[k:], tr.cmd_vx[k:], tr.cmd_vy[k:], tr.target_x[k:], tr.target_y[k:]):
+        if math.isnan(gx):
+            continue
+        e = np.array((gx, gy)) - (x, y)
         n = float(np.hypot(*e))
         if n > 1e-6:
             worst = max(worst, -float(np.dot((cx, cy), e / n)))
@@ -101,9 +104,12 @@ def test_scenario_in_real_time_under_load(lab, name: str) -> None:
     rec = check_run(result)
     if setup.expected.stop:
         assert rec["stopped"]
+        return
+    if any(e.selected for e in setup.events):  # switch_2: whichever was chosen is removed
+        assert rec["switched"], rec
     else:
         assert rec["reached_id"] == setup.expected.reach_id
-        assert math.hypot(*rec["error_cm"]) < 1.0
+    assert rec["error_norm_cm"] is not None and rec["error_norm_cm"] < 1.0
 
 
 def test_six_static_1_runs_under_load_end_within_half_a_centimetre(lab) -> None:
@@ -111,6 +117,6 @@ def test_six_static_1_runs_under_load_end_within_half_a_centimetre(lab) -> None:
     errors = []
     for repeat in range(1, 7):
         rec = check_run(run_trial(lab, sc, sc.setup("A"), repeat, "neucf", seed=repeat))
-        errors.append(math.hypot(*rec["error_cm"]))
+        errors.append(math.inf if rec["error_norm_cm"] is None else rec["error_norm_cm"])
     print("static_1 A, six real-time runs under load: errors", [f"{e:.3f}" for e in errors], "cm")
     assert max(errors) < 0.5
