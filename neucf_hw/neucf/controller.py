@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import logging
 import math
+from dataclasses import replace
 from typing import Sequence
 
 import numpy as np
@@ -24,6 +25,7 @@ from .architecture import NeuCFFields, TargetCue
 from .governor import braking_envelope, rate_limit, unload
 from .guard import guard_command
 from .params import NeuCFParams
+from .phases import Evidence, MotorState, PhaseRules, next_motor_state, reached
 from .plant import ACT, FORCE, GOAL, POS, VEL, plant_matrices
 from .policy import (
     blended_command,
@@ -55,19 +57,22 @@ class NeuCFController:
         self._size = p.reach.size
         self._phis = neuron_directions(self._size)
         self._deg_per_neuron = 180.0 / (self._size - 1)
+        self._rules = PhaseRules(p.initiation_threshold, p.stopped_speed_cm_s, p.continuation_hold_s, p.step_s)
         self.history = TrialRecorder()
         self._outcomes: dict[int, float] = dict(p.expected_outcome)
         self.reset()
 
     # ----------------------------------------------------------------- public
+    @property
+    def phase(self) -> Phase:
+        return self._motor.phase
+
     def reset(self) -> None:
         """Back to the initial state; the same seed replays the same noise."""
         self.rng = np.random.default_rng(self.seed)
         self.fields = NeuCFFields(self.params, self.rng)
         self.x = np.zeros(10)
-        self.phase = Phase.WAITING
-        self._moving = False
-        self._gap_steps = 0
+        self._motor = MotorState()
         self._t_last: float | None = None
         self._t_next = 0.0
         self._target_id: int | None = None
@@ -107,31 +112,12 @@ class NeuCFController:
         stop_present = any(b.kind is BeaconKind.STOP and b.present for b in beacons)
         self._mark_events(targets, stop_present, t)
 
-        n = 0
-        while self._t_next <= t + 1e-9:
-            n += 1
-            self._t_next += p.step_s
-            if n >= p.max_substeps and self._t_next <= t:
-                log.warning("NeuCF step gap of %.3f s: skipping ahead", t - self._t_next)
-                self._t_next = t + p.step_s
+        n = self._due_steps(t)
         if n:
             vsum = np.zeros(2)
             for _ in range(n):
                 vsum += self._substep(targets, stop_present)
-            v_plan = vsum / n / p.plant_time_scale
-            v = self._govern(v_plan, pos, n * p.step_s)
-            speed = float(np.hypot(*v))
-            if speed > p.max_speed_cm_s:
-                v = v * (p.max_speed_cm_s / speed)
-            if self.phase is Phase.MOVING and np.any(v != v_plan):
-                # the arm gets v, not the plan: the internal plant continues from what was sent, and
-                # its force and activation lose what the governor cut (back-calculation anti-windup)
-                cut = (v_plan - v) * p.plant_time_scale  # model units
-                self.x[VEL] -= cut
-                df = p.plant.mass * cut / (n * p.plant.dt * p.plant_fraction)
-                self.x[FORCE] = unload(self.x[FORCE], df)
-                self.x[ACT] = unload(self.x[ACT], df)
-            v = self._guard(v, pos, n * p.step_s)
+            v = self._command(vsum / n / p.plant_time_scale, pos, n)
             self._last_velocity = (float(v[0]), float(v[1]))
         out = ControlOutput(
             velocity_cm_s=self._last_velocity,
@@ -143,13 +129,43 @@ class NeuCFController:
             target_cm=self._target_cm,
         )
         if p.record:
-            if self._moving and not self._onset_marked:
+            if self._motor.moving and not self._onset_marked:
                 self.history.mark(t, "movement_onset")
                 self._onset_marked = True
             self.history.add(t, out, (float(pos[0]), float(pos[1])), self.fields.pause_level)
         return out
 
     # -------------------------------------------------------------- internals
+    def _due_steps(self, t: float) -> int:
+        """Field steps the clock owes at time t; a gap longer than max_substeps is skipped, not replayed."""
+        p = self.params
+        n = 0
+        while self._t_next <= t + 1e-9:
+            n += 1
+            self._t_next += p.step_s
+            if n >= p.max_substeps and self._t_next <= t:
+                log.warning("NeuCF step gap of %.3f s: skipping ahead", t - self._t_next)
+                self._t_next = t + p.step_s
+        return n
+
+    def _command(self, v_plan: Array, pos: Array, n: int) -> Array:
+        """The plan's mean velocity over n field steps made into what goes to the arm: governed,
+        capped at max speed, guarded; the plant continues from what was sent."""
+        p = self.params
+        v = self._govern(v_plan, pos, n * p.step_s)
+        speed = float(np.hypot(*v))
+        if speed > p.max_speed_cm_s:
+            v = v * (p.max_speed_cm_s / speed)
+        if self.phase is Phase.MOVING and np.any(v != v_plan):
+            # the arm gets v, not the plan: the internal plant continues from what was sent, and
+            # its force and activation lose what the governor cut (back-calculation anti-windup)
+            cut = (v_plan - v) * p.plant_time_scale  # model units
+            self.x[VEL] -= cut
+            df = p.plant.mass * cut / (n * p.plant.dt * p.plant_fraction)
+            self.x[FORCE] = unload(self.x[FORCE], df)
+            self.x[ACT] = unload(self.x[ACT], df)
+        return self._guard(v, pos, n * p.step_s)
+
     def _govern(self, v: Array, pos: Array, period_s: float) -> Array:
         """Arm-feasible command (governor.py): braking envelope toward the selected target and a
         rate limit while reaching; the braking controller's command goes out unlimited (the arm
@@ -221,100 +237,89 @@ class NeuCFController:
         return cues, used, np.array(dists)
 
     def _substep(self, targets: list[BeaconState], stop_present: bool) -> Array:
+        """One field and plant step: cues -> fields -> phase machine -> target -> control law."""
         p = self.params
         pos = self.x[POS].copy()
         speed = float(np.hypot(*self.x[VEL])) / p.plant_time_scale
-        if self.phase is Phase.REACHED and not self._scene_changed(self._reached_scene or {}, {b.id: b.table_cm for b in targets}):
-            cues, used, dists = [], [], np.zeros(0)
-        else:
-            if self.phase is Phase.REACHED:  # scene changed: decide again, ignoring the target in hand
-                self._excluded_id = self._target_id
-                self.phase = Phase.DECIDING
-            cues, used, dists = self._cues(targets, pos)
-
-        goals = None
-        if cues:
-            centres = np.array([c.neuron for c in cues])
-            tpos = np.array([b.table_cm for b in used], dtype=float)
-            goals = neuron_goals(pos, tpos, centres, self._size, math.radians(self._deg_per_neuron))
+        cues, used, dists = self._cue_set(targets, pos)
+        goals = self._goals(cues, used, pos)
         costs = costs_to_go(self.reach_gains, self.x, goals) if goals is not None else None
         self.fields.step(cues, stop_present, costs)
         f = self.fields.reach.output
-        nu = relative_desirability(f, p.active_threshold) if cues else np.zeros(self._size)
         pause_on = self.fields.pause_level > p.pause_threshold
-
-        reach = False
         captured = self._capture_id is not None and any(b.id == self._capture_id for b in used)
         if not captured or pause_on:
             self._capture_id = None
-        if pause_on:
-            self._moving = False
-            self.phase = Phase.STOPPING if speed > p.stopped_speed_cm_s else Phase.STOPPED
-        elif self.phase is Phase.REACHED:
-            pass
-        elif not cues:
-            self._moving = False
-            self.phase = Phase.WAITING
-        else:
-            if not self._moving and f.max() > p.initiation_threshold and nu.any():
-                self._moving = True
-                self._gap_steps = 0
-            if self._moving:
-                # continuation: a movement under way keeps the blend over the lower threshold, so
-                # it follows the bump as the fields re-compete instead of stopping to re-decide
-                nu = relative_desirability(f, p.continuation_threshold)
-                if nu.any() or captured:
-                    self._gap_steps = 0
-                else:
-                    self._gap_steps += 1
-                    if self._gap_steps * p.step_s > p.continuation_hold_s:
-                        self._moving = False
-            if self._moving and (nu.any() or captured):
-                self.phase = Phase.MOVING
-                reach = True
-            else:
-                self.phase = Phase.DECIDING
-
+        zeros = np.zeros(self._size)
+        nu_init = relative_desirability(f, p.active_threshold) if cues else zeros
+        nu_cont = relative_desirability(f, p.continuation_threshold) if cues else zeros
+        evidence = Evidence(bool(cues), pause_on, speed, float(f.max()), bool(nu_init.any()), bool(nu_cont.any()),
+                            captured)
+        self._motor, reach = next_motor_state(self._motor, evidence, self._rules)
+        nu = nu_cont if self._motor.moving else nu_init
         if reach:
-            assert goals is not None
-            if captured:
-                k = [b.id for b in used].index(self._capture_id)
-            else:
-                ids = [b.id for b in used]
-                if self._target_id in ids and dists[ids.index(self._target_id)] < p.capture_radius_cm:
-                    # the target being reached entered the capture zone: keep it, even if the field's
-                    # bump, lagging the fast-turning direction to a near target, points elsewhere
-                    k = ids.index(self._target_id)
-                else:
-                    phi_bar = math.atan2(float(nu @ np.sin(self._phis)), float(nu @ np.cos(self._phis)))
-                    centre = math.degrees(phi_bar) / self._deg_per_neuron
-                    k = int(np.argmin([abs(c.neuron - centre) for c in cues]))
-                if dists[k] < p.capture_radius_cm:
-                    self._capture_id = used[k].id
-            self._target_id, self._target_cm = used[k].id, used[k].table_cm
-            if dists[k] < p.reach_tolerance_cm and speed < p.reach_speed_cm_s:
-                self.phase = Phase.REACHED
-                self._moving = False
-                self._come_to_rest()
-                self._reached_scene = {b.id: b.table_cm for b in targets}
-                self._capture_id = None
-                reach = False
+            reach = self._select_target(used, dists, cues, nu, speed, targets, captured)
         elif self.phase is not Phase.REACHED:
             self._target_id, self._target_cm = None, None
-
-        self._nu = nu if reach else np.zeros(self._size)
-        if reach and self._capture_id is not None:
-            # capture zone: the direction code is singular as r -> 0, so the winning target's own
-            # controller (goal exactly on the target) finishes the reach
-            xs = self.x.copy()
-            xs[GOAL] = self._target_cm
-            u = -self.reach_gains.L0 @ xs
-        elif reach:
-            u = blended_command(self.reach_gains, self.x, goals, nu)
-        else:
-            xs = self.x.copy()
-            xs[GOAL] = xs[POS]  # zero-displacement goal (the braking gains ignore position anyway)
-            u = -self.stop_gains.L0 @ xs
+        self._nu = nu if reach else zeros
+        u = self._control_law(reach, goals, nu)
         v = self.x[VEL].copy()
         self.x = self._A @ self.x + self._B @ u
         return v
+
+    def _cue_set(self, targets: list[BeaconState], pos: Array) -> tuple[list[TargetCue], list[BeaconState], Array]:
+        """The targets the fields are given: none while a reached target's scene stands still; on
+        a change of that scene, the others (the target in hand is excluded until it moves away)."""
+        if self.phase is Phase.REACHED:
+            if not self._scene_changed(self._reached_scene or {}, {b.id: b.table_cm for b in targets}):
+                return [], [], np.zeros(0)
+            self._excluded_id = self._target_id
+            self._motor = replace(self._motor, phase=Phase.DECIDING)
+        return self._cues(targets, pos)
+
+    def _goals(self, cues: list[TargetCue], used: list[BeaconState], pos: Array) -> Array | None:
+        if not cues:
+            return None
+        centres = np.array([c.neuron for c in cues])
+        tpos = np.array([b.table_cm for b in used], dtype=float)
+        return neuron_goals(pos, tpos, centres, self._size, math.radians(self._deg_per_neuron))
+
+    def _select_target(self, used: list[BeaconState], dists: Array, cues: list[TargetCue], nu: Array,
+                       speed: float, targets: list[BeaconState], captured: bool) -> bool:
+        """The target the blend heads for (and the capture zone); False when it is now reached."""
+        p = self.params
+        ids = [b.id for b in used]
+        if captured:
+            k = ids.index(self._capture_id)
+        elif self._target_id in ids and dists[ids.index(self._target_id)] < p.capture_radius_cm:
+            # the target being reached entered the capture zone: keep it, even if the field's
+            # bump, lagging the fast-turning direction to a near target, points elsewhere
+            k = ids.index(self._target_id)
+        else:
+            phi_bar = math.atan2(float(nu @ np.sin(self._phis)), float(nu @ np.cos(self._phis)))
+            centre = math.degrees(phi_bar) / self._deg_per_neuron
+            k = int(np.argmin([abs(c.neuron - centre) for c in cues]))
+        if not captured and dists[k] < p.capture_radius_cm:
+            self._capture_id = used[k].id
+        self._target_id, self._target_cm = used[k].id, used[k].table_cm
+        if not reached(float(dists[k]), speed, p.reach_tolerance_cm, p.reach_speed_cm_s):
+            return True
+        self._motor = MotorState(Phase.REACHED, False, self._motor.gap_steps)
+        self._come_to_rest()
+        self._reached_scene = {b.id: b.table_cm for b in targets}
+        self._capture_id = None
+        return False
+
+    def _control_law(self, reach: bool, goals: Array | None, nu: Array) -> Array:
+        """The plant's control: the target's own controller in the capture zone (the direction code
+        is singular as r -> 0), the blend of the active neurons' policies while reaching, else the
+        braking controller."""
+        if reach and self._capture_id is not None:
+            xs = self.x.copy()
+            xs[GOAL] = self._target_cm
+            return -self.reach_gains.L0 @ xs
+        if reach:
+            return blended_command(self.reach_gains, self.x, goals, nu)
+        xs = self.x.copy()
+        xs[GOAL] = xs[POS]  # zero-displacement goal (the braking gains ignore position anyway)
+        return -self.stop_gains.L0 @ xs
