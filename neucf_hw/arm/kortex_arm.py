@@ -123,46 +123,61 @@ class KortexArm(ArmDriver):
         log.error("connection to %s lost: %s", self.url.redacted(), exc)
 
     def _reconnect(self) -> None:
-        """After a lost connection: reconnect (with retries) and stop the arm before anything else."""
+        """After a lost connection: reconnect (with retries) and stop the arm before anything else.
+        The back-off waits happen outside the driver's lock (other threads keep their answers);
+        a thread that finds the connection already restored by another one returns at once."""
         last: Optional[BaseException] = None
         for attempt in range(self.options.retries):
             time.sleep(0.2 * (2 ** attempt))
-            try:
-                self._teardown()
-                self._connect()
-                self._router.call(uid("Base.Stop"), timeout=self.options.rpc_timeout_s)
-                log.warning("reconnected to %s and stopped the arm", self.url.redacted())
-                return
-            except KortexError as exc:
-                last = exc
-                log.warning("reconnect attempt %d to %s failed: %s", attempt + 1, self.url.redacted(), exc)
+            with self._lock:
+                if self._router is not None and self._router.connected:
+                    return
+                try:
+                    self._teardown()
+                    self._connect()
+                    self._router.call(uid("Base.Stop"), timeout=self.options.rpc_timeout_s)
+                    log.warning("reconnected to %s and stopped the arm", self.url.redacted())
+                    return
+                except KortexError as exc:
+                    last = exc
+                    log.warning("reconnect attempt %d to %s failed: %s", attempt + 1, self.url.redacted(), exc)
         raise ArmConnectionError(
             f"lost the connection to {self.url.redacted()} and could not reconnect after "
             f"{self.options.retries} attempts ({last or self._lost})", sub_code="DEVICE_DISCONNECTED",
             hint="The arm's own watchdog stops any motion after the connection timeout; check the network")
 
+    def _live_router(self, name: str, motion: bool) -> Router:
+        """The connected router; a lost connection is restored first (and a motion is not sent on it)."""
+        with self._lock:
+            router = self._router
+        if router is not None and router.connected:
+            return router
+        self._reconnect()
+        if motion:
+            raise ArmConnectionError(
+                f"{name} not sent: the connection had been lost; it is restored and the arm was stopped",
+                sub_code="DEVICE_DISCONNECTED", hint="Re-issue the command")
+        return self._router
+
     def _call(self, name: str, request: Optional[PbMessage] = None, response_type=None,
               timeout: Optional[float] = None, motion: bool = False):
-        """One RPC with the driver's error vocabulary; reconnects after a lost connection."""
+        """One RPC with the driver's error vocabulary; reconnects after a lost connection. Every
+        failure, a second one after reconnecting included, comes out as an ArmError."""
         if self._closed:
             raise ArmConnectionError(f"{name}: the driver is closed", sub_code="DEVICE_DISCONNECTED")
         timeout = self.options.rpc_timeout_s if timeout is None else timeout
-        with self._lock:
-            if self._router is None or not self._router.connected:
-                self._reconnect()
-                if motion:
-                    raise ArmConnectionError(
-                        f"{name} not sent: the connection had been lost; it is restored and the arm was stopped",
-                        sub_code="DEVICE_DISCONNECTED", hint="Re-issue the command")
-            router = self._router
+        router = self._live_router(name, motion)
         try:
             return router.call(uid(name), request, response_type, timeout=timeout)
         except KortexConnectionError as exc:
-            with self._lock:
-                self._reconnect()
-            if motion:
-                raise ArmConnectionError(f"{name}: {exc.message}; the connection is restored and the arm was stopped",
-                                         exc.error_code, exc.sub_code, hint="Re-issue the command") from None
+            lost = exc
+        except KortexError as exc:
+            raise translate(exc, name) from None
+        self._reconnect()
+        if motion:
+            raise ArmConnectionError(f"{name}: {lost.message}; the connection is restored and the arm was stopped",
+                                     lost.error_code, lost.sub_code, hint="Re-issue the command")
+        try:
             return self._router.call(uid(name), request, response_type, timeout=timeout)
         except KortexError as exc:
             raise translate(exc, name) from None
