@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Any, Optional
 
 from neucf_hw.datafile import read_data_file
+from neucf_hw.geometry import SPEED_LIMIT_M_S, TableFrame
 
 
 @dataclass
@@ -26,12 +27,14 @@ class EmulatorConfig:
     udp_port: Optional[int] = 10001
     scene_port: Optional[int] = 10010
     lockstep: bool = False
-    speed_limit: float = 0.25  # m/s, tool linear speed
+    speed_limit: float = SPEED_LIMIT_M_S  # m/s, tool linear speed
     credentials: dict[str, str] = field(default_factory=lambda: {"admin": "admin"})
     physics_dt: float = 0.001
     camera: CameraConfig = field(default_factory=CameraConfig)
-    # W (cm) -> base (m) placement of the table, 2x3; None: the robot model's default
-    table_to_base: Optional[list[list[float]]] = None
+    # W (cm) -> base (m) placement of the table: the same block as a calibration file's
+    # table_to_base (matrix 2x3, plane_z_m, ...), or a bare 2x3 matrix with plane_z_m beside it;
+    # None: the default placement (neucf_hw.geometry)
+    table_to_base: Optional[Any] = None
     plane_z_m: Optional[float] = None
     seed: int = 0
 
@@ -61,8 +64,9 @@ class EmulatorConfig:
         return cfg
 
     def validate(self, source: str = "config") -> None:
-        if not 0 < self.speed_limit <= 0.25 + 1e-9:
-            raise ValueError(f"{source}: speed_limit {self.speed_limit} m/s must be in (0, 0.25] (the Gen3-lite maximum)")
+        if not 0 < self.speed_limit <= SPEED_LIMIT_M_S + 1e-9:
+            raise ValueError(f"{source}: speed_limit {self.speed_limit} m/s must be in (0, {SPEED_LIMIT_M_S}] "
+                             "(the Gen3-lite maximum)")
         if self.physics_dt <= 0 or self.physics_dt > 0.01:
             raise ValueError(f"{source}: physics_dt {self.physics_dt} s must be in (0, 0.01]")
         for name in ("port", "udp_port", "scene_port"):
@@ -72,9 +76,18 @@ class EmulatorConfig:
         if not self.credentials:
             raise ValueError(f"{source}: credentials must name at least one user")
         if self.table_to_base is not None:
-            rows = self.table_to_base
-            if len(rows) != 2 or any(len(r) != 3 for r in rows):
-                raise ValueError(f"{source}: table_to_base must be a 2x3 matrix (W cm -> base m)")
+            self.table_frame(source)  # validated by the calibration files' rules
+
+    def table_frame(self, source: str = "config") -> TableFrame:
+        """The configured placement of the table (TableFrameError, a ValueError, when unusable)."""
+        block = self.table_to_base
+        if block is None:
+            return TableFrame() if self.plane_z_m is None else TableFrame(plane_z_m=float(self.plane_z_m))
+        if not isinstance(block, dict):
+            block = {"matrix": block, "plane_z_m": 0.0 if self.plane_z_m is None else self.plane_z_m}
+        elif self.plane_z_m is not None:
+            raise ValueError(f"{source}: give plane_z_m inside the table_to_base block, not beside it")
+        return TableFrame.from_mapping(block, where=f"{source}: table_to_base")
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

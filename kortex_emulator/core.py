@@ -13,6 +13,8 @@ in low-level servoing only the session that switched to it may send BaseCyclic c
 """
 from __future__ import annotations
 
+from dataclasses import replace
+
 import contextlib
 import logging
 import threading
@@ -28,6 +30,7 @@ from .clock import PhysicsClock
 from .config import EmulatorConfig
 from .notifications import Notifier
 from .sessions import Session, SessionRegistry
+from neucf_hw.geometry import TABLE_SIZE_CM
 
 log = logging.getLogger(__name__)
 
@@ -59,8 +62,8 @@ class EmulatorCore:
         self.config = config
         robot_kwargs = dict(speed_limit=config.speed_limit, physics_dt=config.physics_dt)
         robot_config = RobotConfig(**robot_kwargs)
-        if config.table_to_base is not None:
-            robot_config = _with_table(robot_config, config.table_to_base, config.plane_z_m)
+        if config.table_to_base is not None or config.plane_z_m is not None:
+            robot_config = replace(robot_config, table_to_base=config.table_frame())
         self.arm = ArmSim(robot_config)
         self.lock = threading.RLock()
         self.clock = PhysicsClock(self.arm, self.lock, config.lockstep, config.physics_dt)
@@ -227,18 +230,8 @@ class EmulatorCore:
             with self.lock:
                 return self.end_effector_cm()
 
-        return SceneModel((52.0, 47.0), camera, options, ee, table.to_table(0.0, 0.0), fps=cam.fps)
+        return SceneModel(TABLE_SIZE_CM, camera, options, ee, table.to_table(0.0, 0.0), fps=cam.fps)
 
     def timestamp(self) -> tuple[int, int]:
         t = self.arm.time
         return int(t), int((t - int(t)) * 1e6)
-
-
-def _with_table(robot_config, matrix, plane_z):
-    """Apply a configured W->base placement of the table to the robot config."""
-    from dataclasses import replace
-
-    from .robot.planar import TableTransform
-
-    placement = TableTransform(matrix=matrix, plane_z=0.0 if plane_z is None else float(plane_z))
-    return replace(robot_config, table_to_base=placement)

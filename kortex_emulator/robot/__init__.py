@@ -3,7 +3,7 @@
 from .arm import DEFAULT_ACTIONS_DEG, ArmSim, MotionEvent, RobotConfig
 from .kinematics import IKError
 from .motion import AngularWaypoint, CartesianWaypoint, MotionError
-from .planar import DEFAULT_TABLE, TableTransform, base_to_table, reachable, start_joints_deg, table_to_base
+from .planar import DEFAULT_TABLE, TableFrame, base_to_table, reachable, start_joints_deg, table_to_base
 
 __all__ = [
     "ArmSim",
@@ -15,7 +15,7 @@ __all__ = [
     "AngularWaypoint",
     "DEFAULT_ACTIONS_DEG",
     "DEFAULT_TABLE",
-    "TableTransform",
+    "TableFrame",
     "table_to_base",
     "base_to_table",
     "reachable",

@@ -69,7 +69,9 @@ from .motion import (
     plan_cartesian_waypoints,
     plan_joint_motion,
 )
-from .planar import DEFAULT_TABLE, TableTransform, start_joints_deg
+from neucf_hw.geometry import CARTESIAN_ACCEL_M_S2, SPEED_LIMIT_M_S, TableFrame
+
+from .planar import DEFAULT_TABLE, start_joints_deg
 
 log = logging.getLogger(__name__)
 
@@ -81,15 +83,15 @@ DEFAULT_ACTIONS_DEG = {"Retract": RETRACT_DEG.copy(), "Home": HOME_DEG.copy(), "
 
 @dataclass
 class RobotConfig:
-    speed_limit: float = 0.25  # m/s, tool linear speed, never exceeded
+    speed_limit: float = SPEED_LIMIT_M_S  # m/s, tool linear speed, never exceeded
     #: deg/s, tool angular speed limit: Kinova's ROS simulation twist limit 0.85 rad/s.
     angular_speed_limit: float = 48.7
-    linear_accel: float = 0.5  # m/s^2, twists, stops and Cartesian reaches
+    linear_accel: float = CARTESIAN_ACCEL_M_S2  # m/s^2, twists, stops and Cartesian reaches
     angular_accel: float = 90.0  # deg/s^2 (our choice)
     jerk_factor: float = 10.0  # jerk limit = factor * acceleration limit (1/s)
     physics_dt: float = 0.001
     start_joints_deg: tuple | None = None  # None: the planar start pose (tool down at W (26, 4))
-    table_to_base: TableTransform = field(default_factory=lambda: DEFAULT_TABLE)
+    table_to_base: TableFrame = field(default_factory=lambda: DEFAULT_TABLE)
     #: Joint speed of reach_joint_angles without a constraint (Kinova's ROS simulation: 0.5 rad/s).
     default_joint_speed_deg_s: float = 28.65
     joint_speed_limits_deg_s: tuple = tuple(JOINT_SPEED_LIMITS_DEG_S)

@@ -19,9 +19,9 @@ Default placement (computed with :func:`reachable` over the table, tool down at 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
+
+from neucf_hw.geometry import START_CM, TABLE_SIZE_CM, TOOL_DOWN_DEG, TableFrame
 
 from .kinematics import IKError, Kinematics, pose_to_se3
 
@@ -29,7 +29,7 @@ __all__ = [
     "TABLE_SIZE_CM",
     "START_CM",
     "TOOL_DOWN_DEG",
-    "TableTransform",
+    "TableFrame",
     "DEFAULT_TABLE",
     "table_to_base",
     "base_to_table",
@@ -37,53 +37,15 @@ __all__ = [
     "start_joints_deg",
 ]
 
-TABLE_SIZE_CM = (52.0, 47.0)
-START_CM = (26.0, 4.0)
-TOOL_DOWN_DEG = (180.0, 0.0, -90.0)
+
+DEFAULT_TABLE = TableFrame()  # the default placement described above
 
 
-def _default_matrix() -> np.ndarray:
-    return np.array([[0.0, 0.01, 0.085], [0.01, 0.0, -0.26]])
-
-
-@dataclass(frozen=True)
-class TableTransform:
-    """Affine W (cm) -> base (m) map of the plane the tool moves in."""
-
-    matrix: np.ndarray = field(default_factory=_default_matrix)  # (2, 3)
-    plane_z: float = 0.0
-    tool_theta_deg: tuple[float, float, float] = TOOL_DOWN_DEG
-
-    def __post_init__(self) -> None:
-        m = np.asarray(self.matrix, dtype=float)
-        if m.shape != (2, 3):
-            raise ValueError(f"table matrix must be 2x3, got {m.shape}")
-        if abs(np.linalg.det(m[:, :2])) < 1e-12:
-            raise ValueError("table matrix is singular")
-        object.__setattr__(self, "matrix", m)
-
-    def to_base(self, x_cm: float, y_cm: float) -> tuple[float, float, float]:
-        xb, yb = self.matrix @ np.array([x_cm, y_cm, 1.0])
-        return float(xb), float(yb), float(self.plane_z)
-
-    def to_table(self, x_m: float, y_m: float) -> tuple[float, float]:
-        a, b = self.matrix[:, :2], self.matrix[:, 2]
-        x, y = np.linalg.solve(a, np.array([x_m, y_m]) - b)
-        return float(x), float(y)
-
-    def pose(self, x_cm: float, y_cm: float) -> np.ndarray:
-        """Kortex pose (m, deg) of the tool at W (x, y) cm, tool down."""
-        return np.array([*self.to_base(x_cm, y_cm), *self.tool_theta_deg])
-
-
-DEFAULT_TABLE = TableTransform()
-
-
-def table_to_base(x_cm: float, y_cm: float, table: TableTransform = DEFAULT_TABLE) -> tuple[float, float, float]:
+def table_to_base(x_cm: float, y_cm: float, table: TableFrame = DEFAULT_TABLE) -> tuple[float, float, float]:
     return table.to_base(x_cm, y_cm)
 
 
-def base_to_table(x_m: float, y_m: float, table: TableTransform = DEFAULT_TABLE) -> tuple[float, float]:
+def base_to_table(x_m: float, y_m: float, table: TableFrame = DEFAULT_TABLE) -> tuple[float, float]:
     return table.to_table(x_m, y_m)
 
 
@@ -100,22 +62,22 @@ def _kin() -> Kinematics:
 _DEFAULT_START: np.ndarray | None = None
 
 
-def start_joints_deg(table: TableTransform = DEFAULT_TABLE) -> np.ndarray:
+def start_joints_deg(table: TableFrame = DEFAULT_TABLE) -> np.ndarray:
     """Joint angles (deg, continuous) of the tool-down start pose W (26, 4) cm."""
     global _DEFAULT_START
     if table is DEFAULT_TABLE and _DEFAULT_START is not None:
         return _DEFAULT_START.copy()
-    q = np.degrees(_kin().ik(pose_to_se3(table.pose(*START_CM)), restarts=12))
+    q = np.degrees(_kin().ik(pose_to_se3(np.array(table.pose(*START_CM))), restarts=12))
     if table is DEFAULT_TABLE:
         _DEFAULT_START = q.copy()
     return q
 
 
-def reachable(x_cm: float, y_cm: float, table: TableTransform = DEFAULT_TABLE) -> bool:
+def reachable(x_cm: float, y_cm: float, table: TableFrame = DEFAULT_TABLE) -> bool:
     """True if the tool-down pose at W (x, y) cm has an IK solution within the joint limits."""
     guess = np.radians(start_joints_deg(table))
     try:
-        _kin().ik(pose_to_se3(table.pose(x_cm, y_cm)), guess=guess, restarts=6)
+        _kin().ik(pose_to_se3(np.array(table.pose(x_cm, y_cm))), guess=guess, restarts=6)
     except IKError:
         return False
     return True

@@ -31,9 +31,8 @@ from typing import Sequence
 
 import cv2
 import numpy as np
+from neucf_hw.geometry import BALL_DIAMETER_CM, TABLE_SIZE_CM
 
-BALL_DIAMETER_CM = 7.5
-TABLE_SIZE_CM = (52.0, 47.0)
 
 #: BGR colours of the two beacon kinds (OpenCV hue ~ 11 for orange, ~ 57 for green).
 BALL_BGR = {"target": (20, 115, 245), "stop": (55, 170, 40)}

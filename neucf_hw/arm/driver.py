@@ -19,8 +19,9 @@ from dataclasses import dataclass
 from typing import Callable, Iterator, Optional, Sequence
 
 from .table import TableFrame
+from ..geometry import SPEED_LIMIT_CM_S
 
-MAX_SPEED_CM_S = 25.0
+MAX_SPEED_CM_S = SPEED_LIMIT_CM_S
 
 
 @dataclass(frozen=True)
@@ -74,6 +75,7 @@ class ArmDriver(abc.ABC):
     table: TableFrame
     max_speed_cm_s: float = MAX_SPEED_CM_S
     margin_cm: float = 1.0
+    cyclic_transport: str = "tcp"  # "udp" where the backend has a cyclic (BaseCyclic over UDP) channel
 
     # ----------------------------------------------------------- lifecycle
     @abc.abstractmethod

@@ -210,6 +210,11 @@ class KortexArm(ArmDriver):
         self._teardown()
 
     # ============================================================ reading
+    @property
+    def cyclic_transport(self) -> str:
+        """Where cyclic feedback comes from: "udp" (BaseCyclic on the UDP port) or "tcp" (fallback)."""
+        return "udp" if self._udp_router is not None else "tcp"
+
     def info(self) -> ArmInfo:
         pc = self._call("Base.GetProductConfiguration", response_type=ProductConfiguration_pb2.CompleteProductConfiguration)
         count = self._call("Base.GetActuatorCount", response_type=Base_pb2.ActuatorInformation).count

@@ -14,7 +14,7 @@ import math
 import time
 from typing import Callable
 
-from ..limits import CARTESIAN_ACCEL_CM_S2, HIGH_LEVEL_PERIOD_S
+from ..geometry import CARTESIAN_ACCEL_CM_S2, HIGH_LEVEL_PERIOD_S
 
 log = logging.getLogger(__name__)
 

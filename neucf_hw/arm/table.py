@@ -1,123 +1,13 @@
-"""The table frame W (cm) and the arm's base frame (m): the plane the tool moves in.
-
-``TableFrame`` maps W -> base with a 2x3 affine matrix (W to base is usually a reflection in
-2-D, so a general matrix, not an angle), the height of the plane and the tool orientation.
-It is read from the ``table_to_base`` block of a calibration file in calib/.
-"""
+"""The table frame W (cm) and the arm's base frame (m), as the driver reads them from a
+calibration file's ``table_to_base`` block. The type itself lives in ``neucf_hw.geometry``."""
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
-
-import numpy as np
 
 from ..datafile import read_data_file
+from ..geometry import START_CM, TABLE_SIZE_CM, TableFrame, TableFrameError
 
-TABLE_SIZE_CM = (52.0, 47.0)
-START_CM = (26.0, 4.0)
-
-
-class TableFrameError(ValueError):
-    """A table_to_base block (or file) that cannot be used; the message names the field."""
-
-
-def _default_matrix() -> np.ndarray:
-    # The emulator's default placement: W +y = base +x, W +x = base +y, bottom edge 8.5 cm in
-    # front of the base, table centre line on the base x axis (tests check it matches).
-    return np.array([[0.0, 0.01, 0.085], [0.01, 0.0, -0.26]])
-
-
-@dataclass(frozen=True)
-class TableFrame:
-    matrix: np.ndarray = field(default_factory=_default_matrix)  # (2, 3): [x_b, y_b] = M @ [x_cm, y_cm, 1]
-    plane_z_m: float = 0.0
-    tool_theta_deg: tuple[float, float, float] = (180.0, 0.0, -90.0)
-    table_size_cm: tuple[float, float] = TABLE_SIZE_CM
-
-    def __post_init__(self) -> None:
-        m = np.asarray(self.matrix, dtype=float)
-        if m.shape != (2, 3) or not np.all(np.isfinite(m)):
-            raise TableFrameError("table_to_base.matrix must be a 2x3 matrix of finite numbers")
-        sv = np.linalg.svd(m[:, :2], compute_uv=False)
-        if not np.allclose(sv, 0.01, rtol=0.05):
-            raise TableFrameError(
-                f"table_to_base.matrix must map cm to m without stretching (singular values {sv[0]:.5f}, "
-                f"{sv[1]:.5f}; expected 0.01 each within 5%)")
-        if np.any(np.abs(m[:, 2]) > 3.0):
-            raise TableFrameError(f"table_to_base.matrix translation {m[:, 2].tolist()} m is beyond 3 m")
-        if not math.isfinite(self.plane_z_m) or abs(self.plane_z_m) > 2.0:
-            raise TableFrameError(f"table_to_base.plane_z_m {self.plane_z_m} must be a finite height within 2 m")
-        object.__setattr__(self, "matrix", m)
-
-    # velocity maps use only the linear part
-    def to_base(self, x_cm: float, y_cm: float) -> tuple[float, float, float]:
-        xb, yb = self.matrix @ np.array([x_cm, y_cm, 1.0])
-        return float(xb), float(yb), float(self.plane_z_m)
-
-    def to_table(self, x_m: float, y_m: float) -> tuple[float, float]:
-        x, y = np.linalg.solve(self.matrix[:, :2], np.array([x_m, y_m]) - self.matrix[:, 2])
-        return float(x), float(y)
-
-    def velocity_to_base(self, vx_cm_s: float, vy_cm_s: float) -> tuple[float, float]:
-        vx, vy = self.matrix[:, :2] @ np.array([vx_cm_s, vy_cm_s])
-        return float(vx), float(vy)
-
-    def velocity_to_table(self, vx_m_s: float, vy_m_s: float) -> tuple[float, float]:
-        vx, vy = np.linalg.solve(self.matrix[:, :2], np.array([vx_m_s, vy_m_s]))
-        return float(vx), float(vy)
-
-    def apply(self, table_cm) -> np.ndarray:
-        """Nx2 W points (cm) -> Nx3 base points (m) on the plane."""
-        pts = np.atleast_2d(np.asarray(table_cm, dtype=float))
-        xy = pts @ self.matrix[:, :2].T + self.matrix[:, 2]
-        return np.column_stack([xy, np.full(len(xy), self.plane_z_m)])
-
-    def pose(self, x_cm: float, y_cm: float) -> tuple[float, ...]:
-        return (*self.to_base(x_cm, y_cm), *self.tool_theta_deg)
-
-    def inside(self, x_cm: float, y_cm: float, margin_cm: float = 0.0) -> bool:
-        w, h = self.table_size_cm
-        return margin_cm <= x_cm <= w - margin_cm and margin_cm <= y_cm <= h - margin_cm
-
-    @classmethod
-    def from_mapping(cls, data: Any, where: str = "table_to_base") -> "TableFrame":
-        if not isinstance(data, dict):
-            raise TableFrameError(f"{where} must be a mapping with 'matrix' (2x3) and 'plane_z_m'")
-        known = {"matrix", "plane_z_m", "tool_theta_deg", "table_size_cm"}
-        unknown = set(data) - known
-        if unknown:
-            raise TableFrameError(f"{where}: unknown field(s) {sorted(unknown)}; known: {sorted(known)}")
-        if "matrix" not in data:
-            raise TableFrameError(f"{where}.matrix is missing")
-        try:
-            matrix = np.array(data["matrix"], dtype=float)
-        except (TypeError, ValueError):
-            raise TableFrameError(f"{where}.matrix must be a 2x3 list of numbers") from None
-        kwargs: dict[str, Any] = {"matrix": matrix}
-        for key, n in (("tool_theta_deg", 3), ("table_size_cm", 2)):
-            if key in data:
-                value = data[key]
-                if not isinstance(value, (list, tuple)) or len(value) != n:
-                    raise TableFrameError(f"{where}.{key} must be a list of {n} numbers")
-                try:
-                    kwargs[key] = tuple(float(v) for v in value)
-                except (TypeError, ValueError):
-                    raise TableFrameError(f"{where}.{key} must be a list of {n} numbers") from None
-        if "plane_z_m" in data:
-            try:
-                kwargs["plane_z_m"] = float(data["plane_z_m"])
-            except (TypeError, ValueError):
-                raise TableFrameError(f"{where}.plane_z_m must be a number") from None
-        try:
-            return cls(**kwargs)
-        except TableFrameError as exc:
-            raise TableFrameError(f"{where}: {exc}") from None
-
-    def to_mapping(self) -> dict[str, Any]:
-        return {"matrix": self.matrix.tolist(), "plane_z_m": self.plane_z_m,
-                "tool_theta_deg": list(self.tool_theta_deg), "table_size_cm": list(self.table_size_cm)}
+__all__ = ["START_CM", "TABLE_SIZE_CM", "TableFrame", "TableFrameError", "load_table_frame"]
 
 
 def load_table_frame(path: str | Path) -> TableFrame:

@@ -16,7 +16,7 @@ import re
 from dataclasses import dataclass, field
 from urllib.parse import parse_qsl, unquote, urlsplit
 
-from ..limits import CARTESIAN_ACCEL_CM_S2
+from ..geometry import CARTESIAN_ACCEL_CM_S2
 
 FORM = "kortex://USER:PASSWORD@HOST[:PORT][?option=value&...]"
 DEFAULT_PORT = 10000

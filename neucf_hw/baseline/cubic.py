@@ -38,6 +38,7 @@ import numpy as np
 
 from ..beacons import BeaconKind, BeaconState
 from ..control import ControlOutput, EndEffectorState, Pace, Phase, register_controller
+from ..geometry import SPEED_LIMIT_CM_S
 
 log = logging.getLogger(__name__)
 
@@ -167,7 +168,7 @@ class PolynomialController:
         self,
         duration_s: float,
         *,
-        max_speed_cm_s: float = 25.0,
+        max_speed_cm_s: float = SPEED_LIMIT_CM_S,
         plan_speed_fraction: float = 0.9,
         stop_decel_cm_s2: float = 25.0,
         stop_time_s: float = 2.0,

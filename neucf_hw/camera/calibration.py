@@ -32,10 +32,10 @@ import numpy as np
 from ..arm.table import TableFrame
 from ..datafile import read_data_file, write_atomic
 from .errors import CalibrationError
+from ..geometry import BALL_DIAMETER_CM, TABLE_SIZE_CM
 
 CORNER_ORDER = ("bottom_right", "bottom_left", "top_left", "top_right")
-DEFAULT_TABLE_CM = (52.0, 47.0)
-BALL_DIAMETER_CM = 7.5
+DEFAULT_TABLE_CM = TABLE_SIZE_CM
 FORMAT_VERSION = 1
 
 

@@ -23,8 +23,9 @@ from .calibration import CORNER_ORDER, Calibration, calibrate_from_corners, load
 from .corners import find_table_corners
 from .detect import BeaconDetector, DetectorConfig, colors_with, parse_hsv_range
 from .errors import CalibrationError, CameraError
-from .sources import read_one
+from .sources import open_source, read_one
 from .tracking import BeaconTracker
+from ..geometry import TABLE_SIZE_CM
 
 
 def parse_corners(text: str) -> np.ndarray:
@@ -70,7 +71,7 @@ def summary(cal: Calibration) -> str:
 
 
 def calibrate(source: str | None = None, image: str | Path | None = None, corners: str | None = None,
-              auto: bool = False, table: Sequence[float] = (52.0, 47.0), out: str | Path = "calib/default.yaml",
+              auto: bool = False, table: Sequence[float] = TABLE_SIZE_CM, out: str | Path = "calib/default.yaml",
               focal_px: float | None = None, camera_height_cm: float | None = None,
               name: str | None = None) -> str:
     """Calibrate from one frame (of a source URL or an image file); write out and an annotated PNG."""
@@ -85,12 +86,15 @@ def calibrate(source: str | None = None, image: str | Path | None = None, corner
         c, note = confirm_corners(find_table_corners(img), parse_corners(corners))
     else:
         c = parse_corners(corners) if corners is not None else find_table_corners(img)
+    principal = None
     if source is not None and source.startswith("emulator://") and focal_px is None and camera_height_cm is None:
-        focal_px, camera_height_cm = _emulator_camera(source)
+        with open_source(source) as src:  # the virtual camera's own intrinsics: parallax correction
+            focal_px, principal, camera_height_cm = src.focal_px, src.principal_point, src.camera_height_cm
     out_p = Path(out)
     cal = calibrate_from_corners(c, table, (img.shape[1], img.shape[0]),
                                  source=source if source is not None else str(image),
-                                 name=name or out_p.stem, focal_px=focal_px, camera_height_cm=camera_height_cm,
+                                 name=name or out_p.stem, focal_px=focal_px, principal_point=principal,
+                                 camera_height_cm=camera_height_cm,
                                  table_to_base=_kept_table_to_base(out_p))
     save_calibration(cal, out_p)
     png = out_p.with_suffix(".png")
@@ -132,21 +136,6 @@ def confirm_corners(found: np.ndarray, given: np.ndarray, tolerance_px: float = 
                          f"check the corner order or give corners only")
     note = f"\nautomatic corners confirmed: within {diff.max():.1f} px of yours (tolerance {tolerance_px:g} px)"
     return found[:n], note
-
-
-def _emulator_camera(source: str) -> tuple[float | None, float | None]:
-    """The virtual camera's focal length and height, so its calibration corrects parallax."""
-    try:
-        import grpc
-
-        from ..pb import neucf_scene_pb2 as pb, neucf_scene_pb2_grpc as pbg
-
-        target = source.split("://", 1)[1].split("?", 1)[0]
-        with grpc.insecure_channel(target) as channel:
-            info = pbg.SceneStub(channel).GetCameraInfo(pb.Empty(), timeout=5.0)
-        return (info.focal_px or None), (info.camera_height_cm or None)
-    except Exception:  # an older emulator: calibrate without parallax correction
-        return None, None
 
 
 def detect(image: str | Path, calib: str | Path | Calibration, as_json: bool = False,
@@ -267,7 +256,7 @@ def add_arguments(subparsers: Any) -> None:
     p.add_argument("--corners", help="'u,v;u,v;u,v[;u,v]': bottom-right (W origin), bottom-left, top-left[, top-right]; "
                                      "with --auto: rough corners that confirm the automatic ones")
     p.add_argument("--auto", action="store_true", help="find the table corners automatically")
-    p.add_argument("--table", type=_table, default=(52.0, 47.0), help="table size WxH cm (default 52x47)")
+    p.add_argument("--table", type=_table, default=TABLE_SIZE_CM, help="table size WxH cm (default 52x47)")
     p.add_argument("--out", type=Path, default=Path("calib/default.yaml"), help="output .yaml or .json")
     p.add_argument("--focal-px", type=float, help="camera focal length in pixels (enables parallax correction)")
     p.add_argument("--camera-height-cm", type=float, help="camera height above the table (parallax correction)")

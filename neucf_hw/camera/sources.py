@@ -302,7 +302,19 @@ class EmulatorSource(FrameSource):
                               f"{e.details() or ''}".strip()) from None
         self.width, self.height, self.fps = info.width, info.height, info.fps
         self.table_corners_px = [(p.u, p.v) for p in info.table_corners_px]
+        self.focal_px = info.focal_px or None  # pinhole intrinsics, where the emulator gives them
+        self.principal_point = (info.principal_u, info.principal_v) if info.focal_px else None
+        self.camera_height_cm = info.camera_height_cm or None
         self._stream: Any = None
+
+    def calibration(self, name: str = "emulator"):
+        """The virtual camera's calibration from its ground-truth corners and full intrinsics
+        (parallax correction included): the operator's calibration step, done exactly."""
+        from .calibration import calibrate_from_corners
+
+        return calibrate_from_corners(self.table_corners_px, resolution=(self.width, self.height), source=self.url,
+                                      name=name, focal_px=self.focal_px, principal_point=self.principal_point,
+                                      camera_height_cm=self.camera_height_cm)
 
     def read(self) -> Frame | None:
         try:

@@ -23,6 +23,7 @@ from scipy.optimize import linear_sum_assignment
 
 from ..beacons import BeaconKind, BeaconState, Visibility
 from .detect import Detection
+from ..geometry import TABLE_SIZE_CM
 
 
 @dataclass(frozen=True)
@@ -61,7 +62,7 @@ class _Track:
 
 
 class BeaconTracker:
-    def __init__(self, table_size_cm: Sequence[float] = (52.0, 47.0),
+    def __init__(self, table_size_cm: Sequence[float] = TABLE_SIZE_CM,
                  config: TrackerConfig = TrackerConfig()) -> None:
         if not (table_size_cm[0] > 0 and table_size_cm[1] > 0):
             raise ValueError(f"table size must be positive, got {table_size_cm}")

@@ -21,7 +21,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any, Callable, Optional, TextIO
 
 from ..arm import ArmDriver, ArmError, TableFrame, TableFrameError, load_table_frame, open_arm, parse_arm_url
-from ..arm.table import TABLE_SIZE_CM
+from ..geometry import SPEED_LIMIT_M_S, TABLE_SIZE_CM
 from ..arm.url import ArmUrl
 
 SQUARE_SIDE_CM = 4.0
@@ -156,7 +156,8 @@ class Bringup:
         from ..camera.calibration import load_calibration
 
         if self.calib_path is None:  # dry run: the emulator's placement and camera
-            self.table = TableFrame(**self._emulator_table()) if self.emulator is not None else TableFrame()
+            # the placement the emulator was configured with (its configuration, not its insides)
+            self.table = self.emulator.config.table_frame() if self.emulator is not None else TableFrame()
             self.camera_calib = self._emulator_camera_calibration()
             return "dry run: the emulator's table placement" + (
                 "; camera calibration from the virtual camera's table corners" if self.camera_calib else "")
@@ -183,28 +184,13 @@ class Bringup:
             raise CheckFailed(f"{self.calib_path}: " + "; ".join(parts))
         return f"{self.calib_path}: " + "; ".join(parts)
 
-    def _emulator_table(self) -> dict[str, Any]:
-        t = self.emulator.core.table
-        matrix = getattr(t, "matrix", None)
-        kwargs: dict[str, Any] = {}
-        if matrix is not None:
-            kwargs["matrix"] = matrix
-        plane = getattr(t, "plane_z", None)
-        if plane is not None:
-            kwargs["plane_z_m"] = float(plane)
-        return kwargs
-
     def _emulator_camera_calibration(self) -> Any:
         if self.emulator is None or self.emulator.scene_port is None:
             return None
-        from ..camera.calibration import calibrate_from_corners
         from ..camera.sources import open_source
 
         with open_source(f"emulator://127.0.0.1:{self.emulator.scene_port}") as src:
-            corners, size = src.table_corners_px, (src.width, src.height)
-        cam = self.emulator.config.camera
-        return calibrate_from_corners(corners, TABLE_SIZE_CM, size, name="dry-run",
-                                      camera_height_cm=cam.height_above_table_m * 100.0)
+            return src.calibration(name="dry-run")
 
     def check_tcp(self) -> str:
         assert self.url is not None
@@ -225,32 +211,14 @@ class Bringup:
                 f"(session timeout {self.url.options.session_timeout_ms} ms)")
 
     def check_udp(self) -> str:
-        from ..kortex.errors import KortexError
-        from ..kortex.ids import uid
-        from ..kortex.router import Router
-        from ..kortex.session import SessionManager
-        from ..kortex.transport import UdpTransport
-        from ..pb import BaseCyclic_pb2
-
-        assert self.url is not None
-        o = self.url.options
-        router = None
-        try:
-            router = Router(UdpTransport(self.url.host, o.udp_port))
-            session = SessionManager(router)
-            session.create(self.url.username, self.url.password, o.session_timeout_ms, o.connection_timeout_ms,
-                           timeout=1.0)
-            t0 = time.monotonic()
-            router.call(uid("BaseCyclic.RefreshFeedback"), None, BaseCyclic_pb2.Feedback, timeout=1.0)
-            ms = (time.monotonic() - t0) * 1e3
-            session.close(timeout=0.5)
-        except KortexError as exc:
-            raise CheckFailed(f"no UDP session on {self.url.host}:{o.udp_port} ({exc}); cyclic feedback would "
-                              f"fall back to TCP: check that UDP port {o.udp_port} is not filtered") from None
-        finally:
-            if router is not None:
-                router.close()
-        return f"UDP session on port {o.udp_port}, RefreshFeedback answered in {ms:.1f} ms"
+        assert self.url is not None and self.arm is not None
+        port = self.url.options.udp_port
+        if self.arm.cyclic_transport != "udp":
+            raise CheckFailed(f"no UDP session on {self.url.host}:{port}; cyclic feedback falls back to TCP: "
+                              f"check that UDP port {port} is not filtered")
+        t0 = time.monotonic()
+        self.arm.feedback()
+        return f"UDP session on port {port}, cyclic feedback answered in {(time.monotonic() - t0) * 1e3:.1f} ms"
 
     def check_product(self) -> str:
         info = self.arm.info()
@@ -280,8 +248,8 @@ class Bringup:
         lim = self.arm.limits()
         self.data = asdict(lim)
         problems = []
-        if not 0 < lim.twist_linear_m_s <= 0.25 + 1e-6:
-            problems.append(f"Cartesian linear limit {lim.twist_linear_m_s:.3f} m/s outside (0, 0.25]")
+        if not 0 < lim.twist_linear_m_s <= SPEED_LIMIT_M_S + 1e-6:
+            problems.append(f"Cartesian linear limit {lim.twist_linear_m_s:.3f} m/s outside (0, {SPEED_LIMIT_M_S}]")
         if not lim.twist_angular_deg_s > 0:
             problems.append(f"Cartesian angular limit {lim.twist_angular_deg_s:g} deg/s")
         if len(lim.joint_speeds_deg_s) != 6 or min(lim.joint_speeds_deg_s, default=0) <= 0:

@@ -12,6 +12,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 from scipy.signal import savgol_filter
+from ..geometry import TABLE_SIZE_CM
 
 # Defaults (documented in METRICS.md).
 DERIVATIVE_RATE_HZ = 50.0
@@ -20,7 +21,6 @@ SG_POLYORDER = 3
 MOVING_SPEED_CM_S = 0.05
 SECOND_DIFF_RATE_HZ = 5.0
 FRACTAL_SCALES = 50
-TABLE_SIZE_CM = (52.0, 47.0)
 
 
 def clean(t: Sequence[float], x: Sequence[float], y: Sequence[float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

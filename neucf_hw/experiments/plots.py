@@ -14,7 +14,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from neucf_hw.experiments.metrics import TABLE_SIZE_CM  # noqa: E402
+from neucf_hw.geometry import BALL_DIAMETER_CM, START_CM, TABLE_SIZE_CM  # noqa: E402
 
 PathLike = Union[str, Path]
 Trajectory = tuple[Sequence[float], Sequence[float], Sequence[float]]  # t, x, y
@@ -62,7 +62,7 @@ def plot_xy_time(trajectories: Mapping[str, Trajectory], path: PathLike, *, titl
 
 def plot_paths_topdown(paths: Mapping[str, tuple[Sequence[float], Sequence[float]]], path: PathLike, *,
                        beacons: Sequence[tuple[str, tuple[float, float], str]] = (),
-                       start_cm: Optional[tuple[float, float]] = (26.0, 4.0),
+                       start_cm: Optional[tuple[float, float]] = START_CM,
                        table_cm: tuple[float, float] = TABLE_SIZE_CM, title: str = "") -> Path:
     """Top-down view of the table (W frame as the camera sees it: +x to the left, +y up).
 

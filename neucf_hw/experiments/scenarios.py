@@ -33,13 +33,14 @@ from typing import Any, Mapping, Optional, Union
 import yaml
 
 from neucf_hw.beacons import BeaconKind
+from ..geometry import START_CM
 
 SETUPS_DIR = Path(__file__).resolve().parent / "setups"
 REACHABLE_X_CM = (6.0, 46.0)
 REACHABLE_Y_CM = (12.0, 40.0)
 MIN_SEPARATION_CM = 10.0
 DEFAULT_TIME_LIMIT_S = 36.0
-DEFAULT_START_CM = (26.0, 4.0)
+DEFAULT_START_CM = START_CM
 ACTIONS = ("place", "move", "remove")
 
 

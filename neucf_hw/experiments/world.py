@@ -49,7 +49,6 @@ class EmulatorWorld(World):
     def __init__(self, arm_url: str, scene_target: str, camera_fps: float = 15.0, encoding: str = "raw") -> None:
         import grpc
 
-        from ..camera.calibration import calibrate_from_corners
         from ..camera.pipeline import BeaconPipeline
         from ..camera.sources import open_source
         from ..pb import neucf_scene_pb2 as pb, neucf_scene_pb2_grpc as pbg
@@ -62,13 +61,7 @@ class EmulatorWorld(World):
             raise ValueError("EmulatorWorld needs an emulator started with --lockstep")
         self.camera_fps = camera_fps
         self.source = open_source(f"emulator://{scene_target}?encoding={encoding}")
-        info = self.scene.GetCameraInfo(pb.Empty(), timeout=5.0)
-        corners = [(p.u, p.v) for p in info.table_corners_px]
-        # the operator's calibration step, with the corners and camera the virtual camera reports
-        self.calib = calibrate_from_corners(
-            corners, resolution=(info.width, info.height), source=f"emulator://{scene_target}",
-            focal_px=info.focal_px or None, principal_point=(info.principal_u, info.principal_v) if info.focal_px else None,
-            camera_height_cm=info.camera_height_cm or None)
+        self.calib = self.source.calibration()  # the operator's calibration step, done exactly
         self._pipeline_cls = BeaconPipeline
         self.pipeline = BeaconPipeline(self.calib)
         # lockstep: emulated time stands still between the runner's steps, however long the host

@@ -7,6 +7,7 @@ from typing import Mapping
 from .fields import FieldParams
 from .governor import GovernorParams
 from .plant import PlantParams
+from ..geometry import SPEED_LIMIT_CM_S
 
 
 def _input_field() -> FieldParams:
@@ -66,7 +67,7 @@ class NeuCFParams:
     continuation_hold_s: float = 0.5  # once moving, a gap with nothing above it this long ends the movement
     pause_threshold: float = 0.5  # mean pause output above this: stop
     # arm mapping
-    max_speed_cm_s: float = 25.0
+    max_speed_cm_s: float = SPEED_LIMIT_CM_S
     governor: GovernorParams = field(default_factory=GovernorParams)
     capture_radius_cm: float = 4.0  # within this of the selected target (about a ball radius), its own controller finishes
     reach_tolerance_cm: float = 0.4

@@ -22,12 +22,16 @@ def test_round_trip_and_velocity_map() -> None:
         assert np.hypot(vx, vy) == pytest.approx(np.hypot(x, y) / 100.0)
 
 
-def test_default_placement_matches_the_emulator() -> None:
+def test_one_table_frame_type_for_driver_and_emulator() -> None:
+    from kortex_emulator.config import EmulatorConfig
     from kortex_emulator.robot.planar import DEFAULT_TABLE
 
-    t = TableFrame()
-    for x, y in ((0, 0), (52, 0), (0, 47), START_CM, (27, 35)):
-        assert DEFAULT_TABLE.to_table(*t.to_base(x, y)[:2]) == pytest.approx((x, y), abs=1e-9)
+    assert type(DEFAULT_TABLE) is TableFrame
+    block = {"matrix": [[0.0, 0.01, 0.1], [0.01, 0.0, -0.25]], "plane_z_m": 0.02}
+    cfg = EmulatorConfig.from_dict({"table_to_base": block})  # the calibration files' block
+    assert cfg.table_frame().plane_z_m == 0.02 and cfg.table_frame().to_base(0, 0)[:2] == (0.1, -0.25)
+    with pytest.raises(ValueError, match="singular values"):
+        EmulatorConfig.from_dict({"table_to_base": {"matrix": [[0.0, 0.02, 0], [0.02, 0, 0]]}})
 
 
 def test_pose_and_inside() -> None:
@@ -74,7 +78,7 @@ def test_load_example_calibration() -> None:
     from kortex_emulator.robot.planar import DEFAULT_TABLE
 
     # the example calibration is the emulator's default camera and table placement
-    assert t.plane_z_m == pytest.approx(DEFAULT_TABLE.plane_z)
+    assert t.plane_z_m == pytest.approx(DEFAULT_TABLE.plane_z_m)
     assert t.matrix == pytest.approx(DEFAULT_TABLE.matrix)
 
 

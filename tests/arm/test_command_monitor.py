@@ -7,7 +7,7 @@ import math
 import pytest
 
 from neucf_hw.arm.monitor import CommandMonitor, limit_change
-from neucf_hw.limits import CARTESIAN_ACCEL_CM_S2
+from neucf_hw.geometry import CARTESIAN_ACCEL_CM_S2
 
 
 class FakeClock:

@@ -43,7 +43,7 @@ def lab_calib(tmp_path_factory, emulator):
     calib = tmp_path_factory.mktemp("calib") / "lab.yaml"
     calibrate(source=f"emulator://127.0.0.1:{emulator.scene_port}", auto=True, out=calib)
     data = yaml.safe_load(calib.read_text())
-    data["table_to_base"] = {"matrix": emulator.core.table.matrix.tolist(), "plane_z_m": emulator.core.table.plane_z}
+    data["table_to_base"] = emulator.core.table.to_mapping()
     calib.write_text(yaml.safe_dump(data))
     return calib
 

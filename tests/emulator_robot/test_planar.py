@@ -3,7 +3,7 @@ import numpy as np
 from kortex_emulator.robot.planar import (
     DEFAULT_TABLE,
     START_CM,
-    TableTransform,
+    TableFrame,
     base_to_table,
     reachable,
     start_joints_deg,
@@ -14,7 +14,7 @@ from kortex_emulator.robot.planar import (
 def test_table_transform_round_trip_and_reflection():
     for x, y in [(0, 0), (26, 4), (52, 47), (13.5, 30.2)]:
         xb, yb, zb = table_to_base(x, y)
-        assert zb == DEFAULT_TABLE.plane_z
+        assert zb == DEFAULT_TABLE.plane_z_m
         assert np.allclose(base_to_table(xb, yb), (x, y))
     assert np.linalg.det(DEFAULT_TABLE.matrix[:, :2]) < 0  # W -> base is a reflection
     # W +y (away from the robot) is base +x (forward); W +x is base +y (robot's left).
@@ -26,9 +26,9 @@ def test_custom_transform_validation():
     import pytest
 
     with pytest.raises(ValueError):
-        TableTransform(np.zeros((2, 2)))
+        TableFrame(np.zeros((2, 2)))
     with pytest.raises(ValueError):
-        TableTransform(np.zeros((2, 3)))
+        TableFrame(np.zeros((2, 3)))
 
 
 def test_start_pose_tool_down():

@@ -26,7 +26,7 @@ def test_lab_world_runs_a_trial_in_real_time(tmp_path):
         calib = tmp_path / "lab.yaml"
         calibrate(source=f"emulator://{target}", auto=True, out=calib)
         data = yaml.safe_load(calib.read_text())
-        data["table_to_base"] = {"matrix": emu.core.table.matrix.tolist(), "plane_z_m": emu.core.table.plane_z}
+        data["table_to_base"] = emu.core.table.to_mapping()
         calib.write_text(yaml.safe_dump(data))
         scene = pbg.SceneStub(grpc.insecure_channel(target))
         prompts = []

@@ -44,7 +44,7 @@ def lab(tmp_path_factory, cpu_hog):
         calib = tmp_path_factory.mktemp("lab") / "lab.yaml"
         calibrate(source=f"emulator://{target}", auto=True, out=calib)
         data = yaml.safe_load(calib.read_text())
-        data["table_to_base"] = {"matrix": emu.core.table.matrix.tolist(), "plane_z_m": emu.core.table.plane_z}
+        data["table_to_base"] = emu.core.table.to_mapping()
         calib.write_text(yaml.safe_dump(data))
         channel = grpc.insecure_channel(target)
         scene = pbg.SceneStub(channel)
