@@ -33,6 +33,8 @@ class RowSpec:
     key: str  # record key of the value (or of the per-trajectory mean)
     fmt: str  # format spec for mean and sd
     sd_key: Optional[str] = None  # per-trajectory sd key (acceleration / jerk rows)
+    ours: bool = False  # a measure of ours beside the paper's (labelled, after the paper's rows)
+    paper_key: Optional[str] = None  # the paper's number to show beside it (default: key)
 
 
 @dataclass(frozen=True)
@@ -41,28 +43,51 @@ class TableSpec:
     title: str
     scenarios: tuple[str, ...]
     rows: tuple[RowSpec, ...]
+    notes: str = ""
 
 
-_ACC = RowSpec("Acceleration (cm/s^2)", "accel_mean", ".3f", "accel_sd")
-_JERK = RowSpec("Jerk (cm/s^3)", "jerk_mean", ".3f", "jerk_sd")
+def _axis_rows(what: str, key: str, unit: str, paper_key: str) -> tuple[RowSpec, ...]:
+    """The paper's acceleration / jerk rows: per axis (x and y), its one number shown beside both."""
+    return tuple(RowSpec(f"{what} {ax} ({unit})", f"{key}_{ax}_mean", ".3f", f"{key}_{ax}_sd", paper_key=paper_key)
+                 for ax in "xy")
+
+
+_PER_AXIS = (*_axis_rows("Acceleration", "accel", "cm/s^2", "accel_mean"),
+             *_axis_rows("Jerk", "jerk", "cm/s^3", "jerk_mean"))
+_OURS_TANGENTIAL = (RowSpec("Acceleration along the path (cm/s^2)", "accel_mean", ".3f", "accel_sd", ours=True,
+                            paper_key="-"),
+                    RowSpec("Jerk along the path (cm/s^3)", "jerk_mean", ".3f", "jerk_sd", ours=True, paper_key="-"))
+_R2_PAPER = RowSpec("Straightness r^2", "r2_ols", ".4f", paper_key="r2")
+_R2_OURS = RowSpec("Straightness r^2, principal axis", "r2", ".4f", ours=True, paper_key="-")
+_NOTES = {
+    "r2": "Straightness r^2: ordinary least squares of y on x in the table axes (the paper's); ours beside it "
+          "regresses along the path's principal axis (rotation-invariant).",
+    "axes": "Acceleration and jerk: per axis, mean of per-trajectory means ± mean of per-trajectory sds "
+            "(Savitzky-Golay on 50 Hz samples, METRICS.md); the paper gives one number for both axes.",
+    "switch": "2nd derivative variance: var of the second difference of x and of y (metres) on positions "
+              "resampled at 5 Hz, summed. Fractal slope: box counting on 50 box sizes from 0.5 to 52 cm, grid "
+              "anchored at W's origin (the paper's scales are not given). Fractal dimension (ours): the positive "
+              "box-counting slope over 50 sizes from 1/512 to 1/4 of the path's extent.",
+}
 TABLE_SPECS: tuple[TableSpec, ...] = (
     TableSpec("table_I_static", "Experimental results for static cases", ("static_1", "static_2"), (
         RowSpec("X Error (cm)", "error_x_cm", ".2f"),
         RowSpec("Y Error (cm)", "error_y_cm", ".2f"),
         RowSpec("Path Length (cm)", "path_length_cm", ".2f"),
-        RowSpec("Straightness r^2", "r2", ".4f"),
-    )),
+        _R2_PAPER, _R2_OURS,
+    ), notes=_NOTES["r2"]),
     TableSpec("table_II_stop", "Experimental results for stop cases", ("stop",), (
         RowSpec("Path Length (cm)", "path_length_cm", ".2f"),
-        RowSpec("Straightness r^2", "r2", ".4f"),
-        _ACC, _JERK,
-    )),
+        _R2_PAPER, *_PER_AXIS, _R2_OURS, *_OURS_TANGENTIAL,
+    ), notes=_NOTES["r2"] + " " + _NOTES["axes"]),
     TableSpec("table_III_switch", "Experimental results for switch cases", ("switch_1", "switch_2"), (
         RowSpec("2nd Der. Variance", "second_derivative_variance", ".3g"),
-        RowSpec("Fractal Dimension", "fractal_dimension", ".3f"),
         RowSpec("Fractal slope, table grid", "fractal_slope_table", ".3f"),
-        _ACC, _JERK,
-    )),
+        *_PER_AXIS,
+        RowSpec("Path Length (cm)", "path_length_cm", ".2f", ours=True),
+        RowSpec("Fractal dimension", "fractal_dimension", ".3f", ours=True),
+        *_OURS_TANGENTIAL,
+    ), notes=_NOTES["switch"] + " " + _NOTES["axes"]),
 )
 
 # The paper's published numbers (mean, sd or None), for side-by-side comparison.
@@ -171,7 +196,7 @@ def build_tables(records: Iterable[Mapping[str, Any]], specs: Sequence[TableSpec
                 mean, sd, n = _stats([_value(r, rs.key) for r in g])
                 if rs.sd_key is not None:  # pooled within-trajectory sd
                     sd = _stats([_value(r, rs.sd_key) for r in g])[0]
-                cells.append(Cell(mean, sd, n, PAPER_VALUES.get((col[0], col[1], rs.key))))
+                cells.append(Cell(mean, sd, n, PAPER_VALUES.get((col[0], col[1], rs.paper_key or rs.key))))
             rows.append(Row(rs, cells))
         out.append(Table(spec, cols, rows, [len(groups[c]) for c in cols]))
     return out
@@ -183,10 +208,11 @@ def to_markdown(table: Table, with_paper: bool = False) -> str:
     sep = "|---|" + "---|" * len(table.columns)
     lines = [f"**{table.spec.title}**", "", head, sep, ctrl]
     for row in table.rows:
-        lines.append(f"| {row.spec.label} | " + " | ".join(c.text(row.spec.fmt, with_paper) for c in row.cells) + " |")
+        label = f"{row.spec.label} (ours)" if row.spec.ours else row.spec.label
+        lines.append(f"| {label} | " + " | ".join(c.text(row.spec.fmt, with_paper) for c in row.cells) + " |")
     lines.append("| Trials (n) | " + " | ".join(str(n) for n in table.n_trials) + " |")
-    lines += ["", "Cells: mean ± sd over trials; acceleration and jerk: mean of per-trajectory means "
-              "± mean of per-trajectory sds (METRICS.md)."]
+    lines += ["", "Cells: mean ± sd over trials. Rows marked (ours) are our own measures, beside the paper's. "
+              + table.spec.notes]
     return "\n".join(lines) + "\n"
 
 
