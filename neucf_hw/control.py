@@ -48,14 +48,17 @@ class EndEffectorState:
 
 @dataclass(frozen=True)
 class ControlOutput:
-    """One command: velocity (cm/s, W), the reference position it starts from, the phase, the
-    selected target; a field controller also reports its reach planning field's activity."""
+    """One command, for either way of driving the arm: ``velocity_cm_s`` to send as a twist, or
+    ``reference_cm`` (where the tool should be now, W cm) with ``reference_velocity_cm_s`` as
+    feed-forward, to track (position streaming); the phase and the selected target; a field
+    controller also reports its reach planning field's activity."""
 
     velocity_cm_s: tuple[float, float]
     reference_cm: tuple[float, float]
     phase: Phase
     target_id: Optional[int]
     target_cm: Optional[tuple[float, float]]
+    reference_velocity_cm_s: Optional[tuple[float, float]] = None  # the reference's own velocity
     activity: Optional[NDArray[np.float64]] = None  # (181,) reach planning field output f(u)
     desirability: Optional[NDArray[np.float64]] = None  # (181,) relative desirability nu
 
@@ -68,12 +71,24 @@ class Controller(Protocol):
         """The expected outcome (reward) of a target beacon; a controller may ignore it."""
 
 
+COMMAND_PATHS = ("position", "twist")
+
+
 @dataclass(frozen=True)
 class Pace:
-    """How fast a trial's reach should be, where a controller takes its pace from outside (the
-    baseline runs in the operating time of the pace-setting controller, as in the paper)."""
+    """A trial's context for a controller: how fast its reach should be, where it takes its pace
+    from outside (the baseline runs in the operating time of the pace-setting controller, as in
+    the paper: ``duration_s`` for the whole trial, ``first_leg_s`` for the reach before a switch),
+    and how its commands reach the arm (``command``: "position" streams the reference positions
+    for the arm to track, the paper's path; "twist" sends the velocities)."""
 
     duration_s: Optional[float] = None
+    first_leg_s: Optional[float] = None
+    command: str = "position"
+
+    def __post_init__(self) -> None:
+        if self.command not in COMMAND_PATHS:
+            raise ValueError(f"command path {self.command!r} is not one of {', '.join(COMMAND_PATHS)}")
 
 
 ControllerFactory = Callable[[int, Pace, object], Controller]  # (seed, pace, params or None)

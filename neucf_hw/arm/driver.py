@@ -151,6 +151,23 @@ class ArmDriver(abc.ABC):
     def set_velocity(self, vx_cm_s: float, vy_cm_s: float) -> tuple[float, float]:
         """Stream a planar velocity (W, cm/s); returns the velocity actually sent after the safety limits."""
 
+    def track(self, x_cm: float, y_cm: float, vx_cm_s: float = 0.0, vy_cm_s: float = 0.0) -> tuple[float, float]:
+        """Position streaming: one step toward a moving reference (W, cm) with its velocity as
+        feed-forward, v = v_ref + K (p_ref - p) (K: the backend's tracking gain), sent with
+        ``set_velocity`` and so under the same limits; the reference is kept on the table."""
+        w, h = self.table.table_size_cm
+        m = self.margin_cm
+        rx, ry = min(max(x_cm, m), w - m), min(max(y_cm, m), h - m)
+        px, py = self.tracked_position_cm()
+        k = self.track_gain_per_s
+        return self.set_velocity(vx_cm_s + k * (rx - px), vy_cm_s + k * (ry - py))
+
+    track_gain_per_s: float = 4.0
+
+    def tracked_position_cm(self) -> tuple[float, float]:
+        """The tool position ``track`` closes its loop on (a backend may serve its latest sample)."""
+        return self.position_cm()
+
     @abc.abstractmethod
     def stop(self) -> None:
         """Decelerate to rest (within limits)."""

@@ -433,11 +433,20 @@ class KortexArm(ArmDriver):
         self._streaming = vx_cm_s != 0.0 or vy_cm_s != 0.0
         return vx_cm_s, vy_cm_s
 
-    def _keep_on_table(self, vx: float, vy: float, horizon_s: float = 0.15) -> tuple[float, float]:
-        """Zero the velocity components that would carry the tool past the table edge (with margin)."""
+    @property
+    def track_gain_per_s(self) -> float:
+        return self.options.track_gain_per_s
+
+    def tracked_position_cm(self) -> tuple[float, float]:
+        """The latest feedback sample's position when it is fresh (the caller's own, typically)."""
         t, (x, y) = self._position_cache
         if time.monotonic() - t > 0.1 or not math.isfinite(x):
-            x, y = self.position_cm()
+            return self.position_cm()
+        return x, y
+
+    def _keep_on_table(self, vx: float, vy: float, horizon_s: float = 0.15) -> tuple[float, float]:
+        """Zero the velocity components that would carry the tool past the table edge (with margin)."""
+        x, y = self.tracked_position_cm()
         w, h = self.table.table_size_cm
         m = self.margin_cm
         if (x + vx * horizon_s < m and vx < 0) or (x + vx * horizon_s > w - m and vx > 0):

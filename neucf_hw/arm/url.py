@@ -7,6 +7,7 @@ Options (all validated; unknown ones are rejected with the expected form):
   rpc_timeout_s          per-call timeout (default 5)
   watchdog_ms            client watchdog: stop the arm when velocity commands stop for this long (default 300)
   retries                reconnection attempts after a lost connection (default 3)
+  track_gain_per_s       position streaming (track): velocity per cm of tracking error (default 4 /s)
   accel_limit_cm_s2      command monitor: a velocity stream's change is kept within this Cartesian
                          acceleration (default 50, the arm's; 0 turns the monitor off)
 """
@@ -32,14 +33,15 @@ class ArmOptions:
     watchdog_ms: int = 300
     retries: int = 3
     accel_limit_cm_s2: float = CARTESIAN_ACCEL_CM_S2
+    track_gain_per_s: float = 4.0
 
 
 _OPTION_TYPES = {"udp_port": int, "session_timeout_ms": int, "connection_timeout_ms": int,
                  "rpc_timeout_s": float, "watchdog_ms": int, "retries": int,
-                 "accel_limit_cm_s2": float}
+                 "accel_limit_cm_s2": float, "track_gain_per_s": float}
 _RANGES = {"udp_port": (0, 65535), "session_timeout_ms": (100, 3_600_000), "connection_timeout_ms": (50, 600_000),
            "rpc_timeout_s": (0.01, 600.0), "watchdog_ms": (20, 60_000), "retries": (0, 100),
-           "accel_limit_cm_s2": (0.0, 1000.0)}
+           "accel_limit_cm_s2": (0.0, 1000.0), "track_gain_per_s": (0.0, 50.0)}
 
 
 @dataclass(frozen=True)

@@ -10,12 +10,15 @@ Behaviour (the decisions the paper leaves open):
 - Target selection: at the first step with a present TARGET beacon, the one nearest to the
   end-effector (Euclidean, table frame; ties broken by the lower id).  A newly appearing target
   does not pre-empt the selected one.
+- Durations: the first leg takes ``first_leg_s`` (the pace setter's single-reach time) where
+  given, else T; a re-plan takes the time left of the overall budget (start + T - now), at least
+  ``min_segment_s``.
 - Re-planning: when the selected beacon disappears or its position differs from the planned
   goal by more than ``retarget_threshold_cm``, the nearest present target (to the current
-  end-effector) becomes the goal and a new cubic is planned from the current position p0 AND
-  velocity v0 (see :func:`cubic_with_initial_velocity`).  Its duration is the time left of the
-  overall budget (start + T - now), at least ``min_segment_s``.  With no present target left
-  the arm comes to a smooth stop and waits.
+  end-effector) becomes the goal and a new cubic is planned from the current position, rest to
+  rest as the paper's (``replan_from="rest"``), or from the current velocity v0 as well
+  (``replan_from="velocity"``, see :func:`cubic_with_initial_velocity`).  With no present target
+  left the arm comes to a smooth stop and waits.
 - Stop: a present STOP beacon latches a stop (removing the stop beacon does not resume).
   From the current velocity v0 (speed u0) the command follows v(tau) = v0 (1 - tau / Ts)^2 with
   Ts = max(``stop_time_s``, 2 u0 / a_max): the velocity keeps its direction and decreases
@@ -43,6 +46,7 @@ from ..geometry import SPEED_LIMIT_CM_S
 log = logging.getLogger(__name__)
 
 Vec2 = tuple[float, float]
+REPLAN_FROM = ("rest", "velocity")  # a re-plan starts at rest (the paper's cubic) or from the current velocity
 
 
 def cubic_time_scaling(t: float | np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -176,6 +180,8 @@ class PolynomialController:
         reach_tolerance_cm: float = 0.5,
         retarget_threshold_cm: float = 2.0,
         min_segment_s: float = 1.0,
+        first_leg_s: Optional[float] = None,
+        replan_from: str = "rest",
     ) -> None:
         for name, val in (("duration_s", duration_s), ("max_speed_cm_s", max_speed_cm_s),
                           ("stop_decel_cm_s2", stop_decel_cm_s2), ("reach_tolerance_cm", reach_tolerance_cm),
@@ -184,6 +190,12 @@ class PolynomialController:
                 raise ValueError(f"{name} must be a finite number > 0, got {val}")
         if not 0 < plan_speed_fraction <= 1:
             raise ValueError(f"plan_speed_fraction must be in (0, 1], got {plan_speed_fraction}")
+        if first_leg_s is not None and not (first_leg_s > 0 and math.isfinite(first_leg_s)):
+            raise ValueError(f"first_leg_s must be a finite number > 0, got {first_leg_s}")
+        if replan_from not in REPLAN_FROM:
+            raise ValueError(f"replan_from must be one of {REPLAN_FROM}, got {replan_from!r}")
+        self.first_leg_s = None if first_leg_s is None else float(first_leg_s)
+        self.replan_from = replan_from
         if position_gain_per_s < 0:
             raise ValueError(f"position_gain_per_s must be >= 0, got {position_gain_per_s}")
         self.duration_s = float(duration_s)
@@ -217,7 +229,10 @@ class PolynomialController:
 
     def _plan_to(self, t: float, p: np.ndarray, v: np.ndarray, goal: BeaconState) -> None:
         assert self._start_t is not None
-        T = max(self._start_t + self.duration_s - t, self.min_segment)
+        if self._segment is None and self.first_leg_s is not None and t == self._start_t:
+            T = self.first_leg_s  # the first leg: the single reach's duration
+        else:
+            T = max(self._start_t + self.duration_s - t, self.min_segment)
         self._segment = cubic_with_initial_velocity(t, p, v, goal.table_cm, T, self.plan_speed)
         if self._segment.T > T + 1e-9:
             log.info("cubic segment to beacon %d stretched from %.2f s to %.2f s (speed limit)",
@@ -288,7 +303,7 @@ class PolynomialController:
                     ref, vel = self._stop.state(t)
                     return self._out(vel, ref, Phase.STOPPING)
                 log.info("re-planning at t=%.3f s: beacon %s -> %d", t, self._target_id, goal.id)
-                self._plan_to(t, pos, v, goal)
+                self._plan_to(t, pos, v if self.replan_from == "velocity" else np.zeros(2), goal)
 
         seg = self._segment
         assert seg is not None
@@ -303,8 +318,11 @@ class PolynomialController:
 
 
 def _make(seed: int, pace: Pace, params: object) -> PolynomialController:
-    """The baseline runs in the pace setter's operating time (4 s when none is given)."""
-    return PolynomialController(duration_s=pace.duration_s or 4.0)
+    """The baseline runs in the pace setter's operating time (4 s when none is given), its first
+    leg in the pace setter's single-reach time; a re-plan is rest to rest, as the paper's cubic
+    (``params="velocity"`` re-plans from the current velocity instead)."""
+    replan = params if params in REPLAN_FROM else "rest"
+    return PolynomialController(duration_s=pace.duration_s or 4.0, first_leg_s=pace.first_leg_s, replan_from=replan)
 
 
 register_controller("polynomial", _make)

@@ -31,7 +31,7 @@ from ..control import EndEffectorState, Pace, Phase, TERMINAL_PHASES, make_contr
 from ..neucf import NeuCFParams
 from .beacon_view import BeaconView
 from .records import ResultsStore, Trajectory, TrialResult, record_of
-from .scenarios import Expected, Scenario, Setup
+from .scenarios import Scenario, Setup
 from .script import EventScript, scene_id_near
 from .world import World
 
@@ -110,8 +110,10 @@ class SettleDetector:
 
 @dataclass
 class _LoopState:
+    command: str = "position"
     onset: Optional[float] = None
     target_cm: Optional[tuple[float, float]] = None
+    hand_cm: Optional[tuple[float, float]] = None  # the last measured tool position
     reached_id: Optional[int] = None
     stopped: bool = False
 
@@ -120,8 +122,9 @@ def _control_step(world: World, ctrl, script: EventScript, view: BeaconView, bas
                   traj: Trajectory, st: _LoopState):
     """One control period: events due, feedback, camera, controller, command. Returns (phase, speed, now)."""
     arm = world.arm
-    script.play(world, world.now() - t0, st.onset, st.target_cm)
+    script.play(world, world.now() - t0, st.onset, st.target_cm, st.hand_cm)
     fb = arm.feedback()
+    st.hand_cm = fb.position_cm
     now = world.now() - t0
     beacons = view(world.beacons(), world.now(), (base_cm, fb.position_cm))
     for b in beacons:  # the expected outcome of what the camera sees, from the scene script
@@ -131,7 +134,10 @@ def _control_step(world: World, ctrl, script: EventScript, view: BeaconView, bas
     out = ctrl.step(beacons, EndEffectorState(fb.position_cm, fb.velocity_cm_s), now)
     if out.target_cm is not None:
         st.target_cm = out.target_cm
-    sent = arm.set_velocity(*out.velocity_cm_s)
+    if st.command == "position":  # the reference positions for the arm to track (the paper's path)
+        sent = arm.track(*out.reference_cm, *(out.reference_velocity_cm_s or (0.0, 0.0)))
+    else:
+        sent = arm.set_velocity(*out.velocity_cm_s)
     traj.add(now, fb.position_cm, fb.velocity_cm_s, sent, out.phase.value, out.activity, out.target_cm)
     if st.onset is None and (out.phase is Phase.MOVING or fb.speed_cm_s > 1.0):
         st.onset = now
@@ -142,16 +148,20 @@ def _control_step(world: World, ctrl, script: EventScript, view: BeaconView, bas
 
 
 def run_trial(world: World, scenario: Scenario, setup: Setup, repeat: int, controller: str, seed: int = 0,
-              duration_s: Optional[float] = None, neucf_params: Optional[NeuCFParams] = None) -> TrialResult:
+              duration_s: Optional[float] = None, neucf_params: Optional[NeuCFParams] = None,
+              pace: Optional[Pace] = None) -> TrialResult:
+    """One trial; ``pace`` (or just ``duration_s``) is the context a controller takes its pace and
+    command path from (default: the position path)."""
     wall0 = time.perf_counter()
     arm = world.arm
     world.reset()
     arm.stop()
     go_to_start(world, setup.start_cm)
-    ctrl = make_controller(controller, seed, Pace(duration_s), neucf_params)
+    pace = pace or Pace(duration_s)
+    ctrl = make_controller(controller, seed, pace, neucf_params)
     base_cm = arm.table.to_table(0.0, 0.0)  # where the arm's silhouette starts in the camera's view
-    script, view, settle = EventScript(setup.events), BeaconView(), SettleDetector()
-    traj, st = Trajectory(), _LoopState()
+    script, view, settle = EventScript(setup.events, setup.start_cm), BeaconView(), SettleDetector()
+    traj, st = Trajectory(), _LoopState(command=pace.command)
     t0 = world.now()
     try:
         while world.now() - t0 <= setup.time_limit_s + 1e-9:
@@ -175,6 +185,7 @@ class ExperimentPlan:
     repeats: int = 3
     controllers: tuple[str, ...] = ("neucf", "polynomial")  # the first sets the pace
     setups: Optional[set[str]] = None  # None: all
+    command: str = "position"  # how commands reach the arm: "position" (the paper's) or "twist"
 
     def trials(self) -> int:
         return len(self.cells()) * len(self.controllers)
@@ -189,29 +200,32 @@ def trial_seed(scenario: Scenario, setup: Setup, repeat: int) -> int:
     return 1000 * repeat + zlib.crc32(f"{scenario.name}/{setup.name}".encode()) % 997
 
 
-def _pace_without_stop(world: World, scenario: Scenario, setup: Setup, repeat: int, controller: str, seed: int,
-                       neucf_params: Optional[NeuCFParams]) -> Optional[float]:
-    """The pace setter's operating time for the same reach without the stop beacon (not recorded):
-    in a stop setup, the others then plan the same reach at the same pace and differ only in how
-    they react to the stop."""
-    events = [e for e in setup.events if e.kind is not BeaconKind.STOP]
-    probe = Setup(setup.name, events, setup.time_limit_s, Expected(reach_id=None, stop=False), setup.start_cm)
-    return run_trial(world, scenario, probe, repeat, controller, seed=seed,
-                     neucf_params=neucf_params).operating_time_s
+def _single_reach_time(world: World, scenario: Scenario, setup: Setup, repeat: int, controller: str, seed: int,
+                       command: str, neucf_params: Optional[NeuCFParams]) -> Optional[float]:
+    """The pace setter's operating time for the same setup's opening scene alone (not recorded):
+    the single reach that paces the others' first leg (and, in a stop setup, their whole reach, so
+    both plan the same reach at the same pace and differ only in how they react to the stop)."""
+    return run_trial(world, scenario, setup.without_cues(), repeat, controller, seed=seed,
+                     neucf_params=neucf_params, pace=Pace(command=command)).operating_time_s
+
+
+def _has_cues(setup: Setup) -> bool:
+    return any(e.t > 0 or e.after_onset or e.half_way for e in setup.events)
 
 
 def run_cell(world: World, plan: ExperimentPlan, scenario: Scenario, setup: Setup, repeat: int,
              on_result: Callable[[TrialResult], None], neucf_params: Optional[NeuCFParams] = None) -> None:
     """Every controller of the plan on one (scenario, setup, repeat); the first sets the pace."""
     seed = trial_seed(scenario, setup, repeat)
-    pace: Optional[float] = None
+    pace = Pace(command=plan.command)
     for i, controller in enumerate(plan.controllers):
-        result = run_trial(world, scenario, setup, repeat, controller, seed=seed, duration_s=pace,
-                           neucf_params=neucf_params)
+        result = run_trial(world, scenario, setup, repeat, controller, seed=seed, neucf_params=neucf_params,
+                           pace=pace)
         if i == 0:
-            pace = result.operating_time_s
-            if setup.expected.stop:
-                pace = _pace_without_stop(world, scenario, setup, repeat, controller, seed, neucf_params) or pace
+            total = result.operating_time_s
+            single = (_single_reach_time(world, scenario, setup, repeat, controller, seed, plan.command, neucf_params)
+                      if _has_cues(setup) else total) or total
+            pace = Pace(single if setup.expected.stop else total, first_leg_s=single, command=plan.command)
         on_result(result)
 
 

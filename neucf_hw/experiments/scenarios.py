@@ -42,6 +42,10 @@ MIN_SEPARATION_CM = 10.0
 DEFAULT_TIME_LIMIT_S = 36.0
 DEFAULT_START_CM = START_CM
 ACTIONS = ("place", "move", "remove")
+# when an event fires: t s after the trial start, t s after the controller's own movement onset,
+# or when the hand has covered half of the straight distance from the start to the reach target
+# (the setup's first target): the same rule for every controller
+TRIGGERS = ("start", "movement_onset", "half_way")
 
 
 class ScenarioError(ValueError):
@@ -57,6 +61,7 @@ class BeaconEvent:
     position_cm: Optional[tuple[float, float]] = None  # place and move
     value: Optional[float] = None  # place only: expected outcome (NeuCF's goods value), default 1
     after_onset: bool = False  # t counts from the controller's movement onset, not the trial start
+    half_way: bool = False  # fires when the hand has covered half the start-to-target distance
     selected: bool = False  # id "selected": the beacon the controller is reaching for (resolved at run time;
     #                         ``id`` holds the static stand-in: the target that is not expected to be reached)
 
@@ -94,6 +99,12 @@ class Setup:
         if self.expected.reach_id is None:
             return None
         return self.final_beacons()[self.expected.reach_id].position_cm
+
+    def without_cues(self) -> "Setup":
+        """The same setup with only its opening scene (no stop, switch or later events): the
+        single reach, whose duration paces a controller that takes its pace from outside."""
+        opening = [e for e in self.events if e.t == 0 and not (e.after_onset or e.half_way)]
+        return Setup(self.name, opening, self.time_limit_s, Expected(reach_id=None, stop=False), self.start_cm)
 
     def cue_times(self) -> list[float]:
         """Times of events after the initial placement (stop / switch cues)."""
@@ -169,8 +180,10 @@ def _parse_event(d: Any, where: str, time_limit: float) -> BeaconEvent:
     if action not in ACTIONS:
         raise ScenarioError(f"{where}.action: {action!r} is not one of {list(ACTIONS)}")
     after = d.get("after", "start")
-    if after not in ("start", "movement_onset"):
-        raise ScenarioError(f"{where}.after: {after!r} is not 'start' or 'movement_onset'")
+    if after not in TRIGGERS:
+        raise ScenarioError(f"{where}.after: {after!r} is not one of {', '.join(TRIGGERS)}")
+    if after == "half_way" and t != 0:
+        raise ScenarioError(f"{where}.t: must be 0 with after: half_way (the cue fires when the hand is half way)")
     bid = d["id"]
     selected = bid == "selected"
     if selected:
@@ -203,14 +216,15 @@ def _parse_event(d: Any, where: str, time_limit: float) -> BeaconEvent:
             raise ScenarioError(f"{where}.value: only allowed for place")
         value = _number(d["value"], where + ".value", 0.0, 1.0)
     return BeaconEvent(t, action, bid, kind, pos, value=value, after_onset=after == "movement_onset",
-                       selected=selected)
+                       selected=selected, half_way=after == "half_way")
 
 
 def _validate_sequence(events: list[BeaconEvent], where: str, min_sep: float) -> None:
     on: dict[int, PlacedBeacon] = {}
     for i, e in enumerate(events):
         w = f"{where}.events[{i}]"
-        if i and e.t < events[i - 1].t and not (e.after_onset or events[i - 1].after_onset):
+        relative = e.after_onset or e.half_way or events[i - 1].after_onset or events[i - 1].half_way
+        if i and e.t < events[i - 1].t and not relative:
             raise ScenarioError(f"{w}.t: {e.t:g} s is before the previous event ({events[i - 1].t:g} s); "
                                 "list events in time order")
         if e.action == "place" and e.id in on:

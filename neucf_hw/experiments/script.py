@@ -44,8 +44,13 @@ class EventScript:
     ``id: selected`` resolves to the target the controller is reaching for when the event fires.
     Cue times are the trial times at which the events scheduled after the start fired."""
 
-    def __init__(self, events: Sequence[BeaconEvent]) -> None:
+    def __init__(self, events: Sequence[BeaconEvent], start_cm: Optional[tuple[float, float]] = None) -> None:
         self.events = list(events)
+        self.start_cm = start_cm
+        # the reach target a half-way cue measures against: the first target of the opening scene
+        self.reach_cm = next((e.position_cm for e in self.events if e.action == "place" and e.t == 0
+                              and not (e.after_onset or e.half_way) and e.kind is not None
+                              and e.kind.value == "target"), None)
         self.applied: set[int] = set()
         self.cues: list[float] = []
         self.removed: list[int] = []
@@ -59,19 +64,32 @@ class EventScript:
     def last_cue(self) -> float:
         return self.cues[-1] if self.cues else 0.0
 
-    def due(self, t: float, onset: Optional[float]) -> list[int]:
+    def half_way(self, hand_cm) -> bool:
+        """The hand has covered half the straight distance from the start to the reach target."""
+        if hand_cm is None or self.start_cm is None or self.reach_cm is None:
+            return False
+        return math.dist(hand_cm, self.start_cm) >= 0.5 * math.dist(self.reach_cm, self.start_cm)
+
+    def due(self, t: float, onset: Optional[float], hand_cm=None) -> list[int]:
         """Indices of the events due at trial time ``t`` that have not fired yet."""
         out = []
         for i, e in enumerate(self.events):
+            if i in self.applied:
+                continue
+            if e.half_way:
+                if self.half_way(hand_cm):
+                    out.append(i)
+                continue
             when = e.t if not e.after_onset else (None if onset is None else onset + e.t)
-            if i not in self.applied and when is not None and when <= t + 1e-9:
+            if when is not None and when <= t + 1e-9:
                 out.append(i)
         return out
 
-    def play(self, sink: EventSink, t: float, onset: Optional[float], selected_cm=None) -> list[BeaconEvent]:
+    def play(self, sink: EventSink, t: float, onset: Optional[float], selected_cm=None,
+             hand_cm=None) -> list[BeaconEvent]:
         """Fire every due event into ``sink``; returns them as fired."""
         fired = []
-        for i in self.due(t, onset):
+        for i in self.due(t, onset, hand_cm):
             e = self.events[i]
             if e.selected:
                 chosen = scene_id_near(self.layout, selected_cm)
@@ -82,7 +100,7 @@ class EventScript:
             self.applied.add(i)
             if e.action == "remove":
                 self.removed.append(e.id)
-            is_cue = e.t > 1e-9 or e.after_onset  # the events at the start set the scene; later ones are cues
+            is_cue = e.t > 1e-9 or e.after_onset or e.half_way  # the opening scene is no cue
             if is_cue and (not self.cues or self.cues[-1] != round(t, 3)):
                 self.cues.append(round(t, 3))
             fired.append(e)

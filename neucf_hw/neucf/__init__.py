@@ -1,4 +1,6 @@
 """NeuCF: dynamic neural fields + stochastic optimal control, as pure computation (see MODEL.md)."""
+from dataclasses import replace
+
 from .controller import NeuCFController
 from .fields import DynamicField, FieldParams
 from .lqg import LQGProblem, LQGSolution, lqr_gains, solve_lqg
@@ -10,8 +12,10 @@ from ..control import Pace, register_controller
 
 
 def _make(seed: int, pace: Pace, params: object) -> NeuCFController:
-    """NeuCF sets its own pace (its fields and plant); ``pace`` does not enter it."""
-    return NeuCFController(params if isinstance(params, NeuCFParams) else NeuCFParams(), seed=seed)
+    """NeuCF sets its own pace (its fields and plant); the command path sets whether its plan is
+    tracked (position streaming) or re-anchored at the measured hand every step (twist)."""
+    base = params if isinstance(params, NeuCFParams) else NeuCFParams()
+    return NeuCFController(replace(base, tracking=pace.command == "position"), seed=seed)
 
 
 register_controller("neucf", _make)

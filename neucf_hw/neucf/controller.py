@@ -85,6 +85,8 @@ class NeuCFController:
         self._scene: dict[int, tuple[float, float]] = {}
         self._stop_seen = False
         self._onset_marked = False
+        self._known_at_onset: list[tuple[float, float]] | None = None  # target places known when moving began
+        self._switch_pause_until = -math.inf
         self.history.clear()
 
     def set_expected_outcome(self, beacon_id: int, value: float) -> None:
@@ -104,24 +106,26 @@ class NeuCFController:
             self.x[VEL] = vel
             self._t_next = t
             self.x[POS] = pos
-        # position feedback: pull the internal plant toward the measurement (1 = replace it)
-        self.x[POS] += p.position_sync * (pos - self.x[POS])
-        self._t_last = t
+        self._sync_position(pos)
+        ref, self._t_last = self.x[POS].copy(), t
 
         targets = [b for b in beacons if b.kind is BeaconKind.TARGET and b.present]
         stop_present = any(b.kind is BeaconKind.STOP and b.present for b in beacons)
         self._mark_events(targets, stop_present, t)
+        self._note_unknown_targets(targets, t)
+        pausing = stop_present or t < self._switch_pause_until
 
         n = self._due_steps(t)
         if n:
             vsum = np.zeros(2)
             for _ in range(n):
-                vsum += self._substep(targets, stop_present)
+                vsum += self._substep(targets, stop_present, pausing)
             v = self._command(vsum / n / p.plant_time_scale, pos, n)
             self._last_velocity = (float(v[0]), float(v[1]))
         out = ControlOutput(
             velocity_cm_s=self._last_velocity,
-            reference_cm=(float(pos[0]), float(pos[1])),
+            reference_cm=(float(ref[0]), float(ref[1])),
+            reference_velocity_cm_s=self._last_velocity,
             phase=self.phase,
             activity=self.fields.reach.output.copy(),
             desirability=self._nu.copy(),
@@ -136,6 +140,19 @@ class NeuCFController:
         return out
 
     # -------------------------------------------------------------- internals
+    def _sync_position(self, measured: Array) -> None:
+        """The plan meets the measured hand: on the twist path it is re-anchored there (by
+        position_sync); on the position path the plan is the reference and only what it runs
+        ahead of the hand beyond plan_tolerance_cm is taken back."""
+        p = self.params
+        if not p.tracking:
+            self.x[POS] += p.position_sync * (measured - self.x[POS])
+            return
+        gap = self.x[POS] - measured
+        d = float(np.hypot(*gap))
+        if d > p.plan_tolerance_cm:
+            self.x[POS] = measured + gap * (p.plan_tolerance_cm / d)
+
     def _due_steps(self, t: float) -> int:
         """Field steps the clock owes at time t; a gap longer than max_substeps is skipped, not replayed."""
         p = self.params
@@ -152,7 +169,7 @@ class NeuCFController:
         """The plan's mean velocity over n field steps made into what goes to the arm: governed,
         capped at max speed, guarded; the plant continues from what was sent."""
         p = self.params
-        v = self._govern(v_plan, pos, n * p.step_s)
+        v = v_plan if p.tracking else self._govern(v_plan, pos, n * p.step_s)
         speed = float(np.hypot(*v))
         if speed > p.max_speed_cm_s:
             v = v * (p.max_speed_cm_s / speed)
@@ -200,6 +217,22 @@ class NeuCFController:
         self.x[FORCE] = 0.0
         self.x[ACT] = 0.0
 
+    def _note_unknown_targets(self, targets: list[BeaconState], t: float) -> None:
+        """The model's switching (params.switch_rule "model"): once the movement has begun, a target
+        at a place not known at its onset engages the independent pause for switch_pause_s."""
+        p = self.params
+        if self._known_at_onset is None:
+            if self._motor.moving:
+                self._known_at_onset = [b.table_cm for b in targets]
+            return
+        for b in targets:
+            if all(math.dist(b.table_cm, k) > p.release_cm for k in self._known_at_onset):
+                self._known_at_onset.append(b.table_cm)
+                if p.switch_rule == "model" and p.switch_pause_s > 0:
+                    self._switch_pause_until = t + p.switch_pause_s
+                    log.info("new target %d at an unknown place after movement onset: pause %.2f s",
+                             b.id, p.switch_pause_s)
+
     def _mark_events(self, targets: list[BeaconState], stop_present: bool, t: float) -> None:
         scene = {b.id: b.table_cm for b in targets}
         if scene and not self._scene and not self.history.event_times("target_onset"):
@@ -236,7 +269,7 @@ class NeuCFController:
             dists.append(math.hypot(dx, dy))
         return cues, used, np.array(dists)
 
-    def _substep(self, targets: list[BeaconState], stop_present: bool) -> Array:
+    def _substep(self, targets: list[BeaconState], stop_present: bool, pausing: bool) -> Array:
         """One field and plant step: cues -> fields -> phase machine -> target -> control law."""
         p = self.params
         pos = self.x[POS].copy()
@@ -244,7 +277,7 @@ class NeuCFController:
         cues, used, dists = self._cue_set(targets, pos)
         goals = self._goals(cues, used, pos)
         costs = costs_to_go(self.reach_gains, self.x, goals) if goals is not None else None
-        self.fields.step(cues, stop_present, costs)
+        self.fields.step(cues, pausing, costs)
         f = self.fields.reach.output
         pause_on = self.fields.pause_level > p.pause_threshold
         captured = self._capture_id is not None and any(b.id == self._capture_id for b in used)
@@ -254,7 +287,7 @@ class NeuCFController:
         nu_init = relative_desirability(f, p.active_threshold) if cues else zeros
         nu_cont = relative_desirability(f, p.continuation_threshold) if cues else zeros
         evidence = Evidence(bool(cues), pause_on, speed, float(f.max()), bool(nu_init.any()), bool(nu_cont.any()),
-                            captured)
+                            captured, stop_cue=stop_present)
         self._motor, reach = next_motor_state(self._motor, evidence, self._rules)
         nu = nu_cont if self._motor.moving else nu_init
         if reach:

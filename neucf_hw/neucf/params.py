@@ -74,7 +74,17 @@ class NeuCFParams:
     reach_speed_cm_s: float = 0.5
     stopped_speed_cm_s: float = 0.2
     release_cm: float = 2.0  # a reached target must move this far to count as new
-    position_sync: float = 1.0  # per call, fraction of (measured - internal) position taken over
+    # switching (MODEL.md): "model": once moving, a target at a location not known at movement onset
+    # engages an independent pause (Zhong, Pouratian & Christopoulos 2025) for switch_pause_s, while a
+    # switch to a known target is a competition of the plans (continuation); "continuation": ours, the
+    # competition only
+    switch_rule: str = "model"
+    switch_pause_s: float = 0.3
+    position_sync: float = 1.0  # twist path: per call, fraction of (measured - internal) position taken over
+    # position path (the paper's): the plan is the arm's reference and runs on its own, pulled
+    # toward the measured hand only by what it is ahead of it beyond plan_tolerance_cm
+    tracking: bool = True
+    plan_tolerance_cm: float = 1.0
     expected_outcome: Mapping[int, float] = field(default_factory=dict)  # beacon id -> value (default 1)
     default_outcome: float = 1.0
     record: bool = True
@@ -112,5 +122,11 @@ class NeuCFParams:
             raise ValueError(f"NeuCFParams.max_speed_cm_s must be > 0, got {self.max_speed_cm_s}")
         if not 0 < self.position_sync <= 1:
             raise ValueError(f"NeuCFParams.position_sync must be in (0, 1], got {self.position_sync}")
+        if self.switch_rule not in ("model", "continuation"):
+            raise ValueError(f"NeuCFParams.switch_rule must be 'model' or 'continuation', got {self.switch_rule!r}")
+        if self.switch_pause_s < 0:
+            raise ValueError(f"NeuCFParams.switch_pause_s must be >= 0, got {self.switch_pause_s}")
+        if not self.plan_tolerance_cm > 0:
+            raise ValueError(f"NeuCFParams.plan_tolerance_cm must be > 0, got {self.plan_tolerance_cm}")
         if self.stop_horizon < 2 or self.max_substeps < 1:
             raise ValueError("NeuCFParams.stop_horizon must be >= 2 and max_substeps >= 1")

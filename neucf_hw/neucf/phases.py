@@ -32,6 +32,7 @@ class Evidence:
     initiating: bool  # some neuron above the action initiation blend threshold
     continuing: bool  # some neuron above the (lower) continuation threshold
     captured: bool  # the selected target is in the capture zone
+    stop_cue: bool = True  # the pause comes from a stop beacon (else: a switch's independent pause)
 
 
 @dataclass(frozen=True)
@@ -45,6 +46,8 @@ class PhaseRules:
 def next_motor_state(state: MotorState, ev: Evidence, rules: PhaseRules) -> tuple[MotorState, bool]:
     """The next state, and whether the reach policies drive the hand this step."""
     if ev.pause_on:
+        if not ev.stop_cue:  # a switch's pause: the movement is inhibited; a new one must be initiated
+            return MotorState(Phase.DECIDING, False, 0), False
         phase = Phase.STOPPING if ev.speed_cm_s > rules.stopped_speed_cm_s else Phase.STOPPED
         return MotorState(phase, False, state.gap_steps), False
     if state.phase is Phase.REACHED:

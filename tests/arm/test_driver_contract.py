@@ -155,6 +155,37 @@ class DriverContract:
             assert min(dist(p, q) for q in seen) < TOL_CM, p
         assert dist(rig.settle(arm).position_cm, points[-1]) < TOL_CM
 
+    def test_track_follows_a_moving_reference(self, rig: Rig, arm) -> None:
+        """Position streaming at 40 Hz: a 10 cm circle at 3 cm/s, then the reference holds still."""
+        r, speed = 5.0 * self.scale, 3.0 * self.scale
+        cx, cy = CENTRE
+        assert rig.go_to(arm, cx + r, cy, speed_cm_s=self.speed).ok
+        w = speed / r
+        errors = []
+        steps = int(2 * math.pi / w * RATE_HZ)
+        for k in range(steps + int(RATE_HZ)):
+            a = w * min(k, steps) / RATE_HZ
+            ref = (cx + r * math.cos(a), cy + r * math.sin(a))
+            ff = (-speed * math.sin(a), speed * math.cos(a)) if k < steps else (0.0, 0.0)
+            fb = arm.feedback()
+            if k > RATE_HZ / 2:
+                errors.append(dist(fb.position_cm, ref))
+            sent = arm.track(*ref, *ff)
+            assert math.hypot(*sent) <= SPEED_LIMIT
+            rig.advance(1 / RATE_HZ)
+        arm.stop()
+        end = rig.settle(arm).position_cm
+        print(f"track: circle r={r:.1f} cm at {speed:.1f} cm/s: max error {max(errors) * 10:.2f} mm, "
+              f"end error {dist(end, ref) * 10:.2f} mm")
+        assert max(errors) < 0.5  # 5 mm while moving
+        assert dist(end, ref) < TOL_CM
+
+    def test_track_keeps_the_reference_on_the_table(self, rig: Rig, arm) -> None:
+        assert rig.go_to(arm, 3.0, 3.0, speed_cm_s=self.speed).ok
+        sent = arm.track(-20.0, -20.0)  # a reference off the table: clipped to the margin
+        assert sent[0] <= 0.0 and sent[1] <= 0.0 and math.hypot(*sent) <= 4.0 * math.hypot(2.0, 2.0) + 1e-6
+        arm.stop()
+
     def test_set_velocity_stream_and_stop(self, rig: Rig, arm) -> None:
         assert rig.go_to(arm, *CENTRE, speed_cm_s=self.speed).ok
         v = 5.0 * self.scale

@@ -74,11 +74,26 @@ def test_short_duration_is_stretched_under_25_cm_s():
     assert log[-1][4] == "reached"
 
 
+def _switch_scene(t):
+    return ([beacon(1, T_KIND, (14.0, 34.0)), beacon(2, T_KIND, (40.0, 38.0))] if t < 13
+            else [beacon(1, T_KIND, (14.0, 34.0), present=False), beacon(2, T_KIND, (40.0, 38.0))])
+
+
+def test_switch_replans_rest_to_rest_as_the_paper():
+    ctrl = PolynomialController(27.5, first_leg_s=20.0)
+    log = run(ctrl, _switch_scene)
+    k = next(i for i, r in enumerate(log) if r[5] == 2)  # the first step of the new plan
+    assert log[k - 1][3] > 1.0 and log[k][3] < 0.05  # the new cubic starts at rest
+    assert log[-1][4] == "reached" and math.hypot(log[-1][1] - 40, log[-1][2] - 38) < 0.5
+    # the first leg ran in its own (single-reach) time: 20 s, not the whole 27.5 s budget
+    s, _, _ = cubic_time_scaling(np.array([6.0]), 20.0)
+    y6 = next(r[2] for r in log if abs(r[0] - 6.0) < 1e-9)
+    assert y6 == pytest.approx(4 + 30 * s[0], abs=0.05)
+
+
 def test_switch_replans_with_continuous_velocity():
-    ctrl = PolynomialController(27.5)
-    scene = lambda t: ([beacon(1, T_KIND, (14.0, 34.0)), beacon(2, T_KIND, (40.0, 38.0))] if t < 13
-                       else [beacon(1, T_KIND, (14.0, 34.0), present=False), beacon(2, T_KIND, (40.0, 38.0))])
-    log = run(ctrl, scene)
+    ctrl = PolynomialController(27.5, replan_from="velocity")
+    log = run(ctrl, _switch_scene)
     ids = [r[5] for r in log]
     assert ids[0] == 1 and ids[-1] == 2 and log[-1][4] == "reached"
     speeds = np.array([r[3] for r in log])

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable, Sequence
 
 import numpy as np
@@ -108,24 +108,38 @@ class Trial:
     ctrl: NeuCFController
 
 
+TRACK_GAIN_PER_S = 4.0  # the driver's default (ArmOptions.track_gain_per_s)
+
+
+def track_command(out, position) -> tuple[float, float]:
+    """What the driver's ``track`` sends for a controller output: feed-forward plus K x error."""
+    ff = out.reference_velocity_cm_s or (0.0, 0.0)
+    ex, ey = out.reference_cm[0] - position[0], out.reference_cm[1] - position[1]
+    return ff[0] + TRACK_GAIN_PER_S * ex, ff[1] + TRACK_GAIN_PER_S * ey
+
+
 def run(scene: Callable[[float], list[BeaconState]], *, seed: int = 1, duration: float = 10.0,
         start: tuple[float, float] = (26.0, 4.0), params: NeuCFParams | None = None,
         outcomes: dict[int, float] | None = None, arm: str = "twist") -> Trial:
-    """Closed loop at 25 ms. arm: "twist" (the emulated Kortex twist following, TwistArm) or
-    "lag" (SimArm: 80 ms first-order lag, 80 cm/s^2)."""
-    ctrl = NeuCFController(params or NeuCFParams(), seed=seed)
+    """Closed loop at 25 ms. arm: "twist" (the emulated Kortex twist following, TwistArm, fed
+    the plan's velocity: the twist path), "track" (the same arm tracking the plan's positions as
+    the driver's ``track`` does: the position path) or "lag" (SimArm: 80 ms first-order lag,
+    80 cm/s^2, twist path)."""
+    if arm not in ("twist", "lag", "track"):
+        raise ValueError(f"arm must be 'twist', 'track' or 'lag', got {arm!r}")
+    p = params or NeuCFParams()
+    ctrl = NeuCFController(replace(p, tracking=arm == "track"), seed=seed)
     for k, v in (outcomes or {}).items():
         ctrl.set_expected_outcome(k, v)
-    if arm not in ("twist", "lag"):
-        raise ValueError(f"arm must be 'twist' or 'lag', got {arm!r}")
-    sim = TwistArm(start) if arm == "twist" else SimArm(position=np.array(start, dtype=float))
+    sim = TwistArm(start) if arm != "lag" else SimArm(position=np.array(start, dtype=float))
     ts, pos, cmd, vel, phase, tid = [], [], [], [], [], []
     for i in range(int(round(duration / CONTROL_DT))):
         t = i * CONTROL_DT
         out = ctrl.step(scene(t), sim.state(), t)
+        sent = track_command(out, sim.position) if arm == "track" else out.velocity_cm_s
         ts.append(t); pos.append(sim.position.copy()); vel.append(sim.velocity.copy())
-        cmd.append(out.velocity_cm_s); phase.append(out.phase); tid.append(out.target_id)
-        sim.advance(out.velocity_cm_s, CONTROL_DT)
+        cmd.append(sent); phase.append(out.phase); tid.append(out.target_id)
+        sim.advance(sent, CONTROL_DT)
     return Trial(np.array(ts), np.array(pos), np.array(cmd), np.array(vel), phase, tid, ctrl)
 
 

@@ -184,15 +184,16 @@ def test_interface_and_validation() -> None:
 
 @pytest.mark.parametrize("new", [(12.0, 30.0), (40.0, 34.0)])
 def test_switch_bends_without_stopping(new: tuple[float, float]) -> None:
-    """switch_1 as the runner presents it: the new target appears, the old one is hidden 0.25 s
-    later. The movement goes on (no DECIDING, no stop) and re-targets within 0.5 s."""
+    """switch_1 as the runner presents it, with our continuation rule only: the new target appears,
+    the old one is hidden 0.25 s later. The movement goes on (no DECIDING, no stop) and re-targets
+    within 0.5 s."""
     old = (27.0, 35.0) if new[0] < 20 else (16.0, 32.0)
     t_new, t_gone = 2.0, 2.25
 
     def scene(t: float) -> list[BeaconState]:
         return ([target(1, *old)] if t < t_gone else []) + ([target(2, *new)] if t >= t_new else [])
 
-    tr = run(scene, duration=16.0)
+    tr = run(scene, duration=16.0, params=NeuCFParams(switch_rule="continuation"))
     i_gone = int(round(t_gone / CONTROL_DT))
     # re-decision: the blend's mean direction (desirability nu) within 10 deg of the new target
     nus = tr.ctrl.history.desirability
@@ -221,3 +222,35 @@ def test_switch_bends_without_stopping(new: tuple[float, float]) -> None:
     assert sp[i_gone:arrive].min() > 1.0  # never comes to a halt on the way
     assert path < 1.15 * straight
     assert dist(tr.pos[-1], new) < 1.0 and tr.target_id[-1] == 2 and tr.phase[-1] is Phase.REACHED
+
+
+def _phases_after(tr, t0: float) -> list[Phase]:
+    return [p for t, p in zip(tr.t, tr.phase) if t >= t0]
+
+
+def test_model_switch_to_an_unknown_place_pauses_then_reaches_it() -> None:
+    """The model's rule: a target at a place unknown at movement onset engages the independent
+    pause (the movement is inhibited, then a new one is initiated toward it)."""
+    def scene(t: float) -> list[BeaconState]:
+        return [target(1, 27.0, 35.0)] if t < 2.0 else [target(2, 12.0, 30.0)]
+
+    tr = run(scene, duration=20.0, arm="track")
+    after = _phases_after(tr, 2.0)
+    k = after.index(Phase.DECIDING)
+    assert Phase.MOVING in after[k:]  # inhibited, then moving again
+    assert Phase.STOPPED not in after and Phase.STOPPING not in after  # not a stop
+    assert tr.phase[-1] is Phase.REACHED and tr.target_id[-1] == 2 and dist(tr.pos[-1], (12.0, 30.0)) < 1.0
+
+
+def test_model_switch_to_a_known_target_is_a_competition_without_pause() -> None:
+    """switch_2: the selected target goes; the other was known before onset: no pause."""
+    def scene(t: float) -> list[BeaconState]:
+        both = [target(1, 14.0, 34.0), target(2, 40.0, 38.0)]
+        return both if t < 3.0 else [b for b in both if b.id != chosen[0]]
+
+    chosen = [None]
+    probe = run(lambda t: [target(1, 14.0, 34.0), target(2, 40.0, 38.0)], duration=3.0, arm="track")
+    chosen[0] = probe.target_id[-1]
+    tr = run(scene, duration=24.0, arm="track")
+    assert tr.ctrl._switch_pause_until == -math.inf  # the independent pause never engaged
+    assert tr.phase[-1] is Phase.REACHED and tr.target_id[-1] != chosen[0]
