@@ -202,7 +202,7 @@ class NeuCFController:
     def _guard(self, v: Array, pos: Array, period_s: float) -> Array:
         """The guarded command (guard.py); where it differs, the internal plant continues from it."""
         target = None if self._target_cm is None else np.asarray(self._target_cm, dtype=float)
-        rate = self.params.governor.rate_accel_cm_s2
+        rate = self.params.hold_ramp_cm_s2
         ramp = rate * period_s if rate > 0 else math.inf
         g = guard_command(self.phase, v, np.asarray(self._last_velocity), pos, target,
                           self.params.capture_radius_cm, ramp)

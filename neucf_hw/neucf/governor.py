@@ -23,11 +23,20 @@ Array = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class GovernorParams:
-    rate_accel_cm_s2: float = 3.0  # max change of the command per second (0 = off)
-    brake_accel_cm_s2: float = 2.5  # deceleration the braking envelope assumes (0 = off)
+    """Off by default (MODEL.md, "Governor"): the emulated arm it was tuned to restarted every twist
+    from zero acceleration (~6 cm/s^2 reachable at 40 Hz); the corrected arm follows the plan without
+    it on both command paths. ``GovernorParams.tuned()`` is the old setting, kept for the ablation."""
+
+    rate_accel_cm_s2: float = 0.0  # max change of the command per second (0 = off)
+    brake_accel_cm_s2: float = 0.0  # deceleration the braking envelope assumes (0 = off)
     lag_s: float = 0.05  # arm lag behind the command the envelope allows for
     steer_first: bool = True  # rate budget to the change across the goal direction first
     steer_accel_cm_s2: float = 5.0  # the steering part may use up to this (>= rate: the arm's reserve)
+
+    @classmethod
+    def tuned(cls) -> "GovernorParams":
+        """The setting tuned to the old emulated arm (3 cm/s^2 rate limit, 2.5 cm/s^2 envelope)."""
+        return cls(rate_accel_cm_s2=3.0, brake_accel_cm_s2=2.5)
 
     def validate(self) -> None:
         if self.rate_accel_cm_s2 < 0 or self.brake_accel_cm_s2 < 0 or self.lag_s < 0:

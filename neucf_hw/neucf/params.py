@@ -69,10 +69,13 @@ class NeuCFParams:
     # arm mapping
     max_speed_cm_s: float = SPEED_LIMIT_CM_S
     governor: GovernorParams = field(default_factory=GovernorParams)
+    hold_ramp_cm_s2: float = 5.0  # once reached, the command ramps down to the hold this fast
     capture_radius_cm: float = 4.0  # within this of the selected target (about a ball radius), its own controller finishes
     reach_tolerance_cm: float = 0.4
-    reach_speed_cm_s: float = 0.5
-    stopped_speed_cm_s: float = 0.2
+    # "slow" for reached and stopped, in the plant's own units (model cm/s): the same meaning at any
+    # pace (plant_time_scale), 0.5 and 0.2 cm/s at the old 8 s per model s
+    reach_speed_model: float = 4.0
+    stopped_speed_model: float = 1.6
     release_cm: float = 2.0  # a reached target must move this far to count as new
     # switching (MODEL.md): "model": once moving, a target at a location not known at movement onset
     # engages an independent pause (Zhong, Pouratian & Christopoulos 2025) for switch_pause_s, while a
@@ -93,6 +96,14 @@ class NeuCFParams:
     def step_s(self) -> float:
         """Real seconds per field/plant step."""
         return self.plant.dt * self.time_scale
+
+    @property
+    def reach_speed_cm_s(self) -> float:
+        return self.reach_speed_model / self.plant_time_scale
+
+    @property
+    def stopped_speed_cm_s(self) -> float:
+        return self.stopped_speed_model / self.plant_time_scale
 
     @property
     def plant_fraction(self) -> float:

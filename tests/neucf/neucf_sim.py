@@ -49,13 +49,13 @@ class SimArm:
 
 class TwistArm:
     """The emulated Gen3-lite's twist following, in the plane (as kortex_emulator's TwistGenerator):
-    Ruckig velocity interface at 250 Hz, 50 cm/s^2 and 500 cm/s^3 shared along the velocity change,
-    and a new target velocity restarts the profile from zero acceleration. A command that changes
-    every 25 ms therefore gains at most 0.5 * 500 * 0.025^2 = 0.16 cm/s per period (~6 cm/s^2).
-    Reproduces the emulator's recorded tool path within 0.1 cm (checked on a switch_1 trial)."""
+    Ruckig velocity interface at 250 Hz, 50 cm/s^2 and 500 cm/s^3 shared along the velocity change;
+    a new target velocity keeps the acceleration the arm already has, as the emulator does since
+    its twist stream was fixed (``reset_acceleration=True`` models the old emulator, which
+    restarted every twist from zero acceleration and so reached only ~6 cm/s^2 at 40 Hz)."""
 
     def __init__(self, position: Sequence[float], accel: float = 50.0, jerk: float = 500.0,
-                 dt: float = 0.004, reset_acceleration: bool = True) -> None:
+                 dt: float = 0.004, reset_acceleration: bool = False) -> None:
         self.position = np.array(position, dtype=float)
         self.velocity = np.zeros(2)
         self.accel, self.jerk, self.dt, self.reset = accel, jerk, dt, reset_acceleration

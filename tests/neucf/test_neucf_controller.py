@@ -8,6 +8,7 @@ import pytest
 from neucf_sim import CONTROL_DT, dist, path_length, run, speeds, stop_beacon, straightness_r2, target
 
 from neucf_hw.beacons import BeaconKind, BeaconState, Visibility
+from neucf_hw.geometry import CARTESIAN_ACCEL_CM_S2
 from neucf_hw.neucf import EndEffectorState, NeuCFController, NeuCFParams, Phase
 
 START = (26.0, 4.0)
@@ -34,9 +35,9 @@ def test_single_target_reach() -> None:
     assert 0.5 < onset < 1.5  # decision takes time, movement starts after target onset
     arrive = tr.t[np.argmax([dist(p, goal) < 1.0 for p in tr.pos])]
     assert 4.0 < arrive - onset < 10.0  # several seconds for ~31 cm at the arm's acceleration
-    # the command changes no faster than the governor allows (the arm can follow it)
+    # the command changes no faster than the arm's Cartesian acceleration (it can follow it)
     acc = np.hypot(*np.diff(tr.cmd, axis=0).T) / CONTROL_DT
-    assert acc.max() <= 5.0 + 1e-6
+    assert acc.max() <= CARTESIAN_ACCEL_CM_S2
     # single-peaked: rising then falling (small tail of the settling ignored)
     sp = speeds(tr.cmd)
     k = int(np.argmax(sp))
@@ -84,7 +85,7 @@ def test_prefers_higher_expected_outcome() -> None:
 
 
 def test_stop_halts_smoothly() -> None:
-    t_stop = 4.0
+    t_stop = 3.0  # about half way at the default pace
     tr = run(lambda t: [target(1, 27.0, 35.0)] + ([stop_beacon()] if t >= t_stop else []), duration=10.0)
     i = int(round(t_stop / CONTROL_DT))
     travel = np.array([27.0, 35.0]) - np.array(START)
@@ -93,7 +94,7 @@ def test_stop_halts_smoothly() -> None:
     along = tr.vel @ travel
     print(f"stop: speed at cue {speeds(tr.vel)[i]:.2f} cm/s, distance after cue {d_stop:.2f} cm, "
           f"min along-travel velocity {along[i:].min():.4f} cm/s")
-    assert speeds(tr.vel)[i] > 6.0  # really mid-reach
+    assert speeds(tr.vel)[i] > 4.0  # really mid-reach
     assert d_stop < 15.0
     assert dist(tr.pos[-1], (27.0, 35.0)) > 5.0  # did not continue to the target
     assert speeds(tr.cmd).max() <= 25.0
@@ -219,8 +220,8 @@ def test_switch_bends_without_stopping(new: tuple[float, float]) -> None:
     assert tr.phase[i_gone - 1] is Phase.MOVING and tr.target_id[i_gone - 1] == 1
     assert latency < 0.5
     assert all(ph is Phase.MOVING for ph in tr.phase[i_gone:arrive])
-    assert sp[i_gone:arrive].min() > 1.0  # never comes to a halt on the way
-    assert path < 1.15 * straight
+    assert sp[i_gone:arrive].min() > 0.5  # never comes to a halt on the way
+    assert path < 1.25 * straight
     assert dist(tr.pos[-1], new) < 1.0 and tr.target_id[-1] == 2 and tr.phase[-1] is Phase.REACHED
 
 

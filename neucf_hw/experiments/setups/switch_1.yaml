@@ -9,17 +9,17 @@ setups:
     expected: {reach: 2}
     events:
       - {t: 0, action: place, id: 1, kind: target, position_cm: [27, 35]}
-      - {t: 10.0, action: remove, id: 1}
-      - {t: 10.0, action: place, id: 2, kind: target, position_cm: [12, 30]}
+      - {t: 8.0, action: remove, id: 1}
+      - {t: 8.0, action: place, id: 2, kind: target, position_cm: [12, 30]}
   - name: B
     expected: {reach: 2}
     events:
       - {t: 0, action: place, id: 1, kind: target, position_cm: [16, 32]}
-      - {t: 10.0, action: remove, id: 1}
-      - {t: 10.0, action: place, id: 2, kind: target, position_cm: [40, 34]}
+      - {t: 8.0, action: remove, id: 1}
+      - {t: 8.0, action: place, id: 2, kind: target, position_cm: [40, 34]}
   - name: C
     expected: {reach: 2}
     events:
       - {t: 0, action: place, id: 1, kind: target, position_cm: [38, 30]}
-      - {t: 10.0, action: remove, id: 1}
-      - {t: 10.0, action: place, id: 2, kind: target, position_cm: [20, 38]}
+      - {t: 8.0, action: remove, id: 1}
+      - {t: 8.0, action: place, id: 2, kind: target, position_cm: [20, 38]}

@@ -11,16 +11,16 @@ setups:
     events:
       - {t: 0, action: place, id: 1, kind: target, position_cm: [14, 34]}
       - {t: 0, action: place, id: 2, kind: target, position_cm: [40, 38]}
-      - {t: 10.0, action: remove, id: selected}
+      - {t: 8.0, action: remove, id: selected}
   - name: B
     expected: {reach: 2}
     events:
       - {t: 0, action: place, id: 1, kind: target, position_cm: [24, 30]}
       - {t: 0, action: place, id: 2, kind: target, position_cm: [8, 36]}
-      - {t: 10.0, action: remove, id: selected}
+      - {t: 8.0, action: remove, id: selected}
   - name: C
     expected: {reach: 2}
     events:
       - {t: 0, action: place, id: 1, kind: target, position_cm: [36, 28]}
       - {t: 0, action: place, id: 2, kind: target, position_cm: [16, 38]}
-      - {t: 10.0, action: remove, id: selected}
+      - {t: 8.0, action: remove, id: selected}
