@@ -1,7 +1,10 @@
 """The real-time suite (issue 10): the lab path a real arm takes (driver, sockets, the camera read
 on its own thread, a fixed-rate 40 Hz loop), against the emulator in real time standing in for the
 lab, with a CPU hog running beside it. Every run ends within 1 cm of its target (stop: halted),
-the tool stays below 12 cm/s, and no command points away from the target once it was reached."""
+the tool stays below 12 cm/s at the fast pace (scaled with the pace), and no command points away
+from the target once it was reached. The five scenarios run as the experiments do (the paper's
+pace, position streaming); six static_1 runs on the twist path at the fast pace, where the
+reversal was found."""
 from __future__ import annotations
 
 import math
@@ -14,14 +17,21 @@ import pytest
 from kortex_emulator.config import CameraConfig
 from kortex_emulator.emulator import Emulator, loopback_config
 from neucf_hw.camera.cli import calibrate
+from neucf_hw.control import Pace
 from neucf_hw.experiments.runner import record_of, run_trial
 from neucf_hw.experiments.scenarios import load_builtin
 from neucf_hw.experiments.world import LabWorld
+from neucf_hw.neucf import NeuCFParams
 from neucf_hw.pb import neucf_scene_pb2 as pb, neucf_scene_pb2_grpc as pbg
 
 pytestmark = pytest.mark.slow
 
-PEAK_CM_S = 12.0  # at today's pace (runs of about 10 s)
+FAST = NeuCFParams(plant_time_scale=8.0)  # the pace the reversal was found at (runs of about 10 s)
+
+
+def peak_limit(params: NeuCFParams) -> float:
+    """12 cm/s at the fast pace, scaled with the plant's clock (the experiments' pace: 3.2 cm/s)."""
+    return 12.0 * FAST.plant_time_scale / params.plant_time_scale
 
 
 @pytest.fixture(scope="module")
@@ -87,11 +97,11 @@ def reversal_after_reached(result) -> float:
     return worst
 
 
-def check_run(result) -> dict:
+def check_run(result, params: NeuCFParams) -> dict:
     rec = record_of(result, "x.csv")
     print(f"{result.scenario}/{result.setup}: error {rec.get('error_norm_cm')}, stopped {rec['stopped']}, "
           f"peak {rec['peak_speed_cm_s']:.2f} cm/s, away after reached {reversal_after_reached(result):.3f} cm/s")
-    assert rec["peak_speed_cm_s"] < PEAK_CM_S
+    assert rec["peak_speed_cm_s"] < peak_limit(params)
     assert reversal_after_reached(result) <= 1e-6
     return rec
 
@@ -100,8 +110,8 @@ def check_run(result) -> dict:
 def test_scenario_in_real_time_under_load(lab, name: str) -> None:
     sc = load_builtin(name)
     setup = sc.setups[0]
-    result = run_trial(lab, sc, setup, 1, "neucf", seed=1)
-    rec = check_run(result)
+    result = run_trial(lab, sc, setup, 1, "neucf", seed=1)  # the experiments' pace, position path
+    rec = check_run(result, NeuCFParams())
     if setup.expected.stop:
         assert rec["stopped"]
         return
@@ -113,10 +123,13 @@ def test_scenario_in_real_time_under_load(lab, name: str) -> None:
 
 
 def test_six_static_1_runs_under_load_end_within_half_a_centimetre(lab) -> None:
+    """Where the reversal was found: the twist path at the fast pace."""
     sc = load_builtin("static_1")
     errors = []
     for repeat in range(1, 7):
-        rec = check_run(run_trial(lab, sc, sc.setup("A"), repeat, "neucf", seed=repeat))
+        result = run_trial(lab, sc, sc.setup("A"), repeat, "neucf", seed=repeat, neucf_params=FAST,
+                           pace=Pace(command="twist"))
+        rec = check_run(result, FAST)
         errors.append(math.inf if rec["error_norm_cm"] is None else rec["error_norm_cm"])
     print("static_1 A, six real-time runs under load: errors", [f"{e:.3f}" for e in errors], "cm")
     assert max(errors) < 0.5

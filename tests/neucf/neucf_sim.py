@@ -12,6 +12,9 @@ from neucf_hw.beacons import BeaconKind, BeaconState, Visibility
 from neucf_hw.neucf import EndEffectorState, NeuCFController, NeuCFParams, Phase
 
 CONTROL_DT = 0.025
+# the model's mechanics are tested at a faster plant clock than the experiments' (8 real s per model
+# s, not 30: reaches of ~7 s, not ~25 s), so the closed loops stay short
+FAST = NeuCFParams(plant_time_scale=8.0)
 
 
 def target(id_: int, x: float, y: float, kind: BeaconKind = BeaconKind.TARGET) -> BeaconState:
@@ -127,7 +130,7 @@ def run(scene: Callable[[float], list[BeaconState]], *, seed: int = 1, duration:
     80 cm/s^2, twist path)."""
     if arm not in ("twist", "lag", "track"):
         raise ValueError(f"arm must be 'twist', 'track' or 'lag', got {arm!r}")
-    p = params or NeuCFParams()
+    p = params or FAST
     ctrl = NeuCFController(replace(p, tracking=arm == "track"), seed=seed)
     for k, v in (outcomes or {}).items():
         ctrl.set_expected_outcome(k, v)

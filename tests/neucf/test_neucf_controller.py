@@ -2,10 +2,11 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
-from neucf_sim import CONTROL_DT, dist, path_length, run, speeds, stop_beacon, straightness_r2, target
+from neucf_sim import CONTROL_DT, FAST, dist, path_length, run, speeds, stop_beacon, straightness_r2, target
 
 from neucf_hw.beacons import BeaconKind, BeaconState, Visibility
 from neucf_hw.geometry import CARTESIAN_ACCEL_CM_S2
@@ -194,7 +195,7 @@ def test_switch_bends_without_stopping(new: tuple[float, float]) -> None:
     def scene(t: float) -> list[BeaconState]:
         return ([target(1, *old)] if t < t_gone else []) + ([target(2, *new)] if t >= t_new else [])
 
-    tr = run(scene, duration=16.0, params=NeuCFParams(switch_rule="continuation"))
+    tr = run(scene, duration=16.0, params=replace(FAST, switch_rule="continuation"))
     i_gone = int(round(t_gone / CONTROL_DT))
     # re-decision: the blend's mean direction (desirability nu) within 10 deg of the new target
     nus = tr.ctrl.history.desirability

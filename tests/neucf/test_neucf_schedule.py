@@ -38,7 +38,7 @@ def closed_loop(kind: str, seed: int, duration: float = 16.0):
     """Run a static reach; returns rows (t, measured position handed over, command, phase, target)
     per control call, and the arm."""
     rng = np.random.default_rng(100 + seed)
-    ctrl = NeuCFController(NeuCFParams(tracking=False), seed=seed)
+    ctrl = NeuCFController(NeuCFParams(tracking=False, plant_time_scale=8.0), seed=seed)
     arm = TwistArm(START, reset_acceleration=False)
     t, cmd, rows = 0.0, (0.0, 0.0), []
     previous = arm.state()
