@@ -25,6 +25,9 @@ def add_world_arguments(sp: argparse.ArgumentParser) -> None:
     sp.add_argument("--calib", help="calibration file with an arm (calib/lab.yaml)")
     sp.add_argument("--no-progress", action="store_true", help="no progress bar")
     sp.add_argument("--setups", help="only these setup names, comma-separated (e.g. A,B)")
+    sp.add_argument("--command", dest="command_path", choices=("position", "twist"), default="position",
+                    help="how commands reach the arm: stream reference positions to track (default, the "
+                         "paper's) or velocities")
 
 
 def prepare_output(args) -> Path:

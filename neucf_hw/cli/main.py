@@ -69,7 +69,7 @@ def _plan(args, default_scenarios: str):
         if not setups <= known:
             raise CliError(f"--setups: unknown setup(s) {', '.join(sorted(setups - known))}; "
                            f"the scenarios have {', '.join(sorted(known))}", 2)
-    return ExperimentPlan(scenarios, repeats=args.repeats, setups=setups)
+    return ExperimentPlan(scenarios, repeats=args.repeats, setups=setups, command=args.command_path)
 
 
 def cmd_experiments(args, default_scenarios: str) -> int:
