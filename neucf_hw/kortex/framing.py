@@ -61,9 +61,28 @@ class TcpFrameReader:
 
     def feed(self, data: bytes) -> list[bytes]:
         """Add received bytes; return the complete frames now available, in order."""
-        buf = self._buf
-        buf += data
+        if self._buf or type(data) is not bytes:
+            self._buf += data
+            return self._drain([])
+        # Fast path, the usual case: nothing held back and ``data`` starts with whole frames.
+        # Slice them straight out of ``data`` (one copy each); only a remainder is buffered.
         frames: list[bytes] = []
+        pos, n = 0, len(data)
+        while n - pos >= PREFIX_LENGTH and data.startswith(MAGIC, pos):
+            (length,) = _LENGTH.unpack_from(data, pos + len(MAGIC))
+            end = pos + PREFIX_LENGTH + length
+            if length == 0 or length > self.max_length or end > n:
+                break
+            frames.append(data[pos + PREFIX_LENGTH:end])
+            pos = end
+        if pos < n:
+            self._buf += memoryview(data)[pos:]
+            self._drain(frames)
+        return frames
+
+    def _drain(self, frames: list[bytes]) -> list[bytes]:
+        """Take the complete frames out of the buffer, skipping (and reporting) what is not one."""
+        buf = self._buf
         while True:
             start = buf.find(MAGIC)
             if start < 0:
@@ -97,7 +116,8 @@ class TcpFrameReader:
             end = PREFIX_LENGTH + length
             if len(buf) < end:
                 return frames
-            frames.append(bytes(buf[PREFIX_LENGTH:end]))
+            with memoryview(buf) as view:
+                frames.append(bytes(view[PREFIX_LENGTH:end]))  # one copy (a bytearray slice would be two)
             del buf[:end]
 
     def close(self) -> None:

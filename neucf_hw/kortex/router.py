@@ -4,6 +4,13 @@ Thread-safe: any number of threads may ``call`` concurrently. Responses are matc
 by message id (16 bits, wrapping at 65536, never reusing an id still pending). The session id is
 copied from every response, as the official client does. Notifications are dispatched by service
 id and handle identifier on a separate thread, so a callback may itself make calls.
+
+Reading is leader/follower: a caller waiting for its response reads the socket itself while no
+other thread does (the leader); responses it reads for other callers (followers) and
+notifications are handed to them, and when it has its own it passes the lead to a follower. No
+thread switch stands between the response and its caller. While no call has been made for
+``IDLE_GRACE_S``, an idle reader thread watches the socket instead, so notifications and a lost
+connection are still seen; it never blocks while holding the lead.
 """
 from __future__ import annotations
 
@@ -11,7 +18,6 @@ import logging
 import queue
 import threading
 import time
-from dataclasses import dataclass, field
 from typing import Callable, Optional, TypeVar
 
 from google.protobuf.message import Message as PbMessage
@@ -27,36 +33,49 @@ log = logging.getLogger(__name__)
 T = TypeVar("T", bound=PbMessage)
 NotificationCallback = Callable[[bytes], None]
 DEFAULT_TIMEOUT_S = 10.0
+# The idle reader takes over once no call has run for this long: the longest a notification waits
+# unread between calls. Shorter would wake the idle reader between the calls of a busy loop.
+IDLE_GRACE_S = 0.002
+# How long the leading caller polls for its response without sleeping (see Transport.receive).
+DEFAULT_SPIN_S = 0.0
+_IDLE_POLL_S = 1.0
 
 
-@dataclass
 class _Pending:
-    uid: int
-    event: threading.Event = field(default_factory=threading.Event)
-    message: Optional[codec.Message] = None
-    error: Optional[BaseException] = None
+    __slots__ = ("uid", "message", "error")
+
+    def __init__(self, uid: int) -> None:
+        self.uid = uid
+        self.message: Optional[codec.Message] = None
+        self.error: Optional[BaseException] = None
 
 
 class Router:
-    def __init__(self, transport: Transport, name: str = "") -> None:
+    def __init__(self, transport: Transport, name: str = "", spin_s: float = DEFAULT_SPIN_S) -> None:
         self.transport = transport
         self.name = name or f"{transport.kind}://{transport.peer[0]}:{transport.peer[1]}"
         self.session_id = 0
+        self.spin_s = spin_s
         self._lock = threading.Lock()
+        self._turn = threading.Condition(self._lock)  # followers wait here for a response or the lead
+        self._leader = False  # a thread is reading the transport
+        self._followers = 0
+        self._callers = 0  # calls between send and return
+        self._last_active = time.monotonic()
         self._next_id = 0
         self._pending: dict[int, _Pending] = {}
         self._subscriptions: dict[tuple[int, int], NotificationCallback] = {}
         self._notify_queue: "queue.Queue[Optional[tuple[NotificationCallback, bytes]]]" = queue.Queue()
         self._notify_thread = threading.Thread(target=self._notify_loop, name="kortex-notify", daemon=True)
+        self._idle_thread = threading.Thread(target=self._idle_loop, name=f"kortex-{transport.kind}-rx", daemon=True)
         self.last_tx = time.monotonic()
         self.last_rx = time.monotonic()
         self.closed_reason: Optional[BaseException] = None
+        self._loss_reported = False
         self.on_error: Callable[[BaseException], None] = lambda exc: log.warning("%s: %s", self.name, exc)
         self.on_connection_lost: Callable[[BaseException], None] = lambda exc: None
-        transport.on_frame = self._on_frame
-        transport.on_close = self._on_close
         self._notify_thread.start()
-        transport.start()
+        self._idle_thread.start()
 
     # ------------------------------------------------------------------ calls
     def call(
@@ -75,22 +94,31 @@ class Router:
             message_id = self._allocate_id()
             self._pending[message_id] = pending
             session_id = self.session_id
-        payload = request if request is not None else b""
+            self._callers += 1
+            lead = not self._leader
+            self._leader = True
         try:
-            self.transport.send(codec.request(uid, session_id, message_id, payload, device_id))
-        except BaseException:
+            try:
+                self.transport.send(codec.request(uid, session_id, message_id, b"" if request is None else request,
+                                                  device_id))
+            except BaseException:
+                if lead:
+                    self._release_lead()
+                if self.transport.closed:
+                    self._on_close(self.transport.lost)
+                raise
+            self.last_tx = time.monotonic()
+            if not self._await(pending, time.monotonic() + timeout, lead):
+                raise KortexTimeoutError(f"no response to {describe_uid(uid)} within {timeout:.3g} s from {self.name}")
+        finally:
             with self._lock:
-                self._pending.pop(message_id, None)
-            raise
-        self.last_tx = time.monotonic()
-        if not pending.event.wait(timeout):
-            with self._lock:
-                self._pending.pop(message_id, None)
-            raise KortexTimeoutError(f"no response to {describe_uid(uid)} within {timeout:.3g} s from {self.name}")
+                self._callers -= 1
+                self._last_active = time.monotonic()
+                if self._pending.get(message_id) is pending:
+                    del self._pending[message_id]
         if pending.error is not None:
             raise pending.error
         msg = pending.message
-        assert msg is not None
         codec.raise_for_error(msg)
         if response_type is None:
             return msg.payload
@@ -112,6 +140,78 @@ class Router:
             if self._next_id not in self._pending:
                 return self._next_id
         raise KortexConnectionError(f"{self.name}: 65536 requests outstanding")
+
+    # ------------------------------------------------------- leader / follower
+    def _await(self, pending: _Pending, deadline: float, lead: bool) -> bool:
+        """Wait for ``pending`` to be answered (or failed) by ``deadline``; False on timeout."""
+        while True:
+            if lead:
+                self._lead(pending, deadline)
+            if pending.message is not None or pending.error is not None:
+                return True
+            with self._lock:
+                while self._leader and pending.message is None and pending.error is None:
+                    remaining = deadline - time.monotonic()
+                    if remaining <= 0:
+                        return False
+                    self._followers += 1
+                    try:
+                        self._turn.wait(remaining)
+                    finally:
+                        self._followers -= 1
+                if pending.message is not None or pending.error is not None:
+                    return True
+                if deadline <= time.monotonic():
+                    return False
+                self._leader = lead = True  # the lead was free: take it
+
+    def _lead(self, pending: _Pending, deadline: float) -> None:
+        """Read and dispatch frames until ``pending`` is answered or ``deadline`` passes; then
+        give up the lead."""
+        transport, spin = self.transport, self.spin_s
+        try:
+            while pending.message is None and pending.error is None:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    return
+                for frame in transport.receive(remaining, spin):
+                    self._on_frame(frame)
+        except KortexConnectionError:
+            self._on_close(transport.lost)
+        finally:
+            self._release_lead()
+
+    def _release_lead(self) -> None:
+        with self._lock:
+            self._leader = False
+            if self._followers:
+                self._turn.notify_all()
+
+    def _idle_loop(self) -> None:
+        """Watch the socket while no caller does: notifications, late responses, a lost connection."""
+        transport = self.transport
+        while not transport.closed and self.closed_reason is None:
+            with self._lock:
+                busy = self._callers or self._leader
+                quiet_for = time.monotonic() - self._last_active
+            if busy or quiet_for < IDLE_GRACE_S:
+                transport.wait_closed(IDLE_GRACE_S if busy else IDLE_GRACE_S - quiet_for)
+                continue
+            if not transport.wait_readable(_IDLE_POLL_S):
+                continue
+            with self._lock:
+                if self._callers or self._leader:
+                    continue  # a caller is reading: what arrived is most likely its response
+                self._leader = True
+            try:
+                for frame in transport.receive(0.0):
+                    self._on_frame(frame)
+            except KortexConnectionError:
+                self._on_close(transport.lost)
+            finally:
+                self._release_lead()
+        if self.closed_reason is None:  # e.g. a failed send closed the transport
+            self._on_close(transport.lost)
 
     # ---------------------------------------------------------- notifications
     def subscribe(self, service_id: int, handle_id: int, callback: NotificationCallback) -> None:
@@ -135,6 +235,7 @@ class Router:
 
     # ---------------------------------------------------------------- receive
     def _on_frame(self, data: bytes) -> None:
+        """Dispatch one frame read by the leader."""
         self.last_rx = time.monotonic()
         try:
             msg = codec.decode(data)
@@ -146,11 +247,12 @@ class Router:
             with self._lock:
                 self.session_id = h.session_id
                 pending = self._pending.pop(h.message_id, None)
+                if pending is not None:
+                    pending.message = msg
+                    if self._followers:
+                        self._turn.notify_all()
             if pending is None:
                 log.debug("%s: response to message %d that nobody waits for (late or unknown)", self.name, h.message_id)
-                return
-            pending.message = msg
-            pending.event.set()
         elif h.frame_type == FrameType.NOTIFICATION:
             with self._lock:
                 callback = self._subscriptions.get((h.service_id, h.message_id))
@@ -162,9 +264,13 @@ class Router:
             self.on_error(FrameError(f"unexpected frame type {h.frame_type} from {self.name}"))
 
     def _on_close(self, exc: Optional[BaseException]) -> None:
+        """The transport ended: ``exc`` is why, None when the client closed it."""
         reason = exc or KortexConnectionError(f"{self.name} closed")
         self._fail_all(reason)
-        if exc is not None:
+        with self._lock:
+            report = exc is not None and not self._loss_reported
+            self._loss_reported = self._loss_reported or report
+        if report:
             self.on_connection_lost(reason)
 
     def _fail_all(self, reason: BaseException) -> None:
@@ -172,9 +278,9 @@ class Router:
             if self.closed_reason is None:
                 self.closed_reason = reason
             pending, self._pending = self._pending, {}
-        for p in pending.values():
-            p.error = KortexConnectionError(f"{describe_uid(p.uid)} aborted: {reason}")
-            p.event.set()
+            for p in pending.values():
+                p.error = KortexConnectionError(f"{describe_uid(p.uid)} aborted: {reason}")
+            self._turn.notify_all()
 
     @property
     def connected(self) -> bool:
@@ -184,3 +290,5 @@ class Router:
         self.transport.close()
         self._fail_all(KortexConnectionError(f"{self.name} closed by the client"))
         self._notify_queue.put(None)
+        if self._idle_thread is not threading.current_thread():
+            self._idle_thread.join(timeout=2.0)
