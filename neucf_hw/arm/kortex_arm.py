@@ -66,7 +66,8 @@ class KortexArm(ArmDriver):
     def _connect(self) -> None:
         url = self.url
         try:
-            router = Router(TcpTransport(url.host, url.port, connect_timeout=self.options.rpc_timeout_s))
+            router = Router(TcpTransport(url.host, url.port, connect_timeout=self.options.rpc_timeout_s),
+                            spin_s=self.options.spin_us * 1e-6)
         except KortexError as exc:
             raise translate(exc, f"connecting to {url.redacted()}") from None
         session = SessionManager(router)
@@ -84,7 +85,7 @@ class KortexArm(ArmDriver):
 
     def _open_udp(self) -> None:
         try:
-            udp = Router(UdpTransport(self.url.host, self.options.udp_port))
+            udp = Router(UdpTransport(self.url.host, self.options.udp_port), spin_s=self.options.spin_us * 1e-6)
             session = SessionManager(udp)
             session.create(self.url.username, self.url.password, self.options.session_timeout_ms,
                            self.options.connection_timeout_ms, timeout=min(1.0, self.options.rpc_timeout_s))
@@ -449,6 +450,9 @@ class KortexArm(ArmDriver):
         if handle is None:
             raise ArmCommandError("no motion has been started", sub_code="CONTROL_NO_ACTION")
         deadline = time.monotonic() + timeout_s
+        router = self._router
+        if router is not None and router.connected:
+            router.pump()  # a notification that came in since the last call is dispatched now
         with self._events:
             while True:
                 note = self._last_event.get(handle)

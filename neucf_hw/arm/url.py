@@ -7,6 +7,8 @@ Options (all validated; unknown ones are rejected with the expected form):
   rpc_timeout_s          per-call timeout (default 5)
   watchdog_ms            client watchdog: stop the arm when velocity commands stop for this long (default 300)
   retries                reconnection attempts after a lost connection (default 3)
+  spin_us                poll for each response this long before sleeping (default 0: off); trades CPU
+                         for latency when the peer answers within it (an emulator in another process)
 """
 from __future__ import annotations
 
@@ -26,12 +28,15 @@ class ArmOptions:
     rpc_timeout_s: float = 5.0
     watchdog_ms: int = 300
     retries: int = 3
+    spin_us: int = 0
 
 
 _OPTION_TYPES = {"udp_port": int, "session_timeout_ms": int, "connection_timeout_ms": int,
-                 "rpc_timeout_s": float, "watchdog_ms": int, "retries": int}
+                 "rpc_timeout_s": float, "watchdog_ms": int, "retries": int,
+                 "spin_us": int}
 _RANGES = {"udp_port": (0, 65535), "session_timeout_ms": (100, 3_600_000), "connection_timeout_ms": (50, 600_000),
-           "rpc_timeout_s": (0.01, 600.0), "watchdog_ms": (20, 60_000), "retries": (0, 100)}
+           "rpc_timeout_s": (0.01, 600.0), "watchdog_ms": (20, 60_000), "retries": (0, 100),
+           "spin_us": (0, 10_000)}
 
 
 @dataclass(frozen=True)

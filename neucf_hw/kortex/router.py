@@ -33,9 +33,12 @@ log = logging.getLogger(__name__)
 T = TypeVar("T", bound=PbMessage)
 NotificationCallback = Callable[[bytes], None]
 DEFAULT_TIMEOUT_S = 10.0
-# The idle reader takes over once no call has run for this long: the longest a notification waits
-# unread between calls. Shorter would wake the idle reader between the calls of a busy loop.
+# The idle reader watches the socket once no call has run for IDLE_GRACE_S; while calls run it
+# looks again every IDLE_RECHECK_S. Watching sooner would wake it on every response of a busy
+# loop. So a notification that comes while the caller is between calls may wait that long unread,
+# unless someone calls ``pump()`` (the driver does before waiting for a motion's notification).
 IDLE_GRACE_S = 0.002
+IDLE_RECHECK_S = 0.005
 # How long the leading caller polls for its response without sleeping (see Transport.receive).
 DEFAULT_SPIN_S = 0.0
 _IDLE_POLL_S = 1.0
@@ -187,6 +190,21 @@ class Router:
             if self._followers:
                 self._turn.notify_all()
 
+    def pump(self) -> None:
+        """Read and dispatch what has already arrived (notifications, late responses), without
+        waiting; nothing to do while another thread reads."""
+        with self._lock:
+            if self._leader:
+                return
+            self._leader = True
+        try:
+            for frame in self.transport.receive(0.0):
+                self._on_frame(frame)
+        except KortexConnectionError:
+            self._on_close(self.transport.lost)
+        finally:
+            self._release_lead()
+
     def _idle_loop(self) -> None:
         """Watch the socket while no caller does: notifications, late responses, a lost connection."""
         transport = self.transport
@@ -195,21 +213,10 @@ class Router:
                 busy = self._callers or self._leader
                 quiet_for = time.monotonic() - self._last_active
             if busy or quiet_for < IDLE_GRACE_S:
-                transport.wait_closed(IDLE_GRACE_S if busy else IDLE_GRACE_S - quiet_for)
+                transport.wait_closed(IDLE_RECHECK_S if busy else IDLE_GRACE_S - quiet_for)
                 continue
-            if not transport.wait_readable(_IDLE_POLL_S):
-                continue
-            with self._lock:
-                if self._callers or self._leader:
-                    continue  # a caller is reading: what arrived is most likely its response
-                self._leader = True
-            try:
-                for frame in transport.receive(0.0):
-                    self._on_frame(frame)
-            except KortexConnectionError:
-                self._on_close(transport.lost)
-            finally:
-                self._release_lead()
+            if transport.wait_readable(_IDLE_POLL_S) and not self._callers:
+                self.pump()  # (with a caller about, what arrived is most likely its response: it reads it)
         if self.closed_reason is None:  # e.g. a failed send closed the transport
             self._on_close(transport.lost)
 

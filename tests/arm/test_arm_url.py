@@ -8,9 +8,10 @@ from neucf_hw.arm.url import ArmOptions
 
 
 def test_full_url() -> None:
-    u = parse_arm_url("kortex://alice:s%40cret@192.168.1.10:10005?udp_port=0&watchdog_ms=150&rpc_timeout_s=0.5")
+    u = parse_arm_url("kortex://alice:s%40cret@192.168.1.10:10005?udp_port=0&watchdog_ms=150&rpc_timeout_s=0.5"
+                      "&spin_us=250")
     assert (u.scheme, u.host, u.port, u.username, u.password) == ("kortex", "192.168.1.10", 10005, "alice", "s@cret")
-    assert u.options == ArmOptions(udp_port=0, watchdog_ms=150, rpc_timeout_s=0.5)
+    assert u.options == ArmOptions(udp_port=0, watchdog_ms=150, rpc_timeout_s=0.5, spin_us=250)
     assert "s@cret" not in u.redacted() and "***" in u.redacted()
 
 
@@ -32,6 +33,7 @@ def test_defaults() -> None:
     ("kortex://h?watchdog_ms=10", r"outside \[20, 60000\]"),
     ("kortex://h?udp_port=70000", "outside"),
     ("kortex://h?retries=1&retries=2", "given twice"),
+    ("kortex://h?spin_us=20000", r"outside \[0, 10000\]"),
 ])
 def test_bad_urls_name_the_problem(url: str, message: str) -> None:
     with pytest.raises(ValueError, match=message):

@@ -394,6 +394,12 @@ class TestEmulator(DriverContract):
     def streamed_twist(self) -> None:
         return None
 
+    def test_spin_option_reaches_both_routers(self, rig: Rig) -> None:
+        with rig.open(spin_us=300) as arm:
+            routers = [r for r in (arm._router, arm._udp_router) if r is not None]
+            assert routers and all(r.spin_s == pytest.approx(300e-6) for r in routers)
+            assert len(arm.pose()) == 6 and arm.feedback().frame_id >= 0
+
     def test_streamed_twist_accelerates_near_the_limit(self, rig: Rig, arm) -> None:
         """A ramp of twists at 40 Hz (50 cm/s^2 asked) must reach 10 cm/s in 0.4 s: a new twist keeps
         the acceleration the arm already has."""

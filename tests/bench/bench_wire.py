@@ -1,23 +1,36 @@
-"""Benchmark of the Kortex wire layer. Run: ``python tests/bench/bench_wire.py [--calls 5000]``.
+"""Benchmark of the Kortex wire layer. Run: ``python tests/bench/bench_wire.py [--calls 5000] [--rounds 3]``.
 
 Prints:
 1. codec throughput: frames encoded + TCP-framed + read back + decoded per second;
-2. round-trip latency (p50 / p99 / mean) of ``Base.GetArmState`` with our client
-   (Transport + Router + SessionManager) over loopback TCP and UDP, against the test wire server
-   (tests/kortex/wire_server.py: Session service + fixed GetArmState, no robot model);
-3. if KORTEX_API_PATH (a folder holding the official ``kortex_api`` package) and KORTEX_API_PYTHON
-   (a Python with protobuf 3.20.x) are set, the same round trips made by the official client in a
-   subprocess against the same server, and the ratio ours / official (below 1: ours is faster).
+2. round-trip latency (p50 / p99 / mean) of ``Base.GetArmState`` over loopback TCP and UDP against
+   the test wire server (tests/kortex/wire_server.py: Session service + fixed GetArmState, no robot
+   model), which runs in this process; every client runs in its own process:
+   - the floors: a bare Python TCP echo (this machine's cost of a round trip between two Python
+     processes) and a raw client (one pre-encoded request, one ``recv``, nothing decoded: the
+     least any client can take against this server);
+   - our client (Transport + Router + SessionManager) as it is by default, and with a 250 us
+     spin-wait (``Router(spin_s=...)``, ``spin_us`` in an arm URL);
+   - if KORTEX_API_PATH (a folder holding the official ``kortex_api`` package) and
+     KORTEX_API_PYTHON (a Python with protobuf 3.20.x) are set, the official client;
+   the clients take turns over ``--rounds`` rounds, so drifting machine load hits all alike;
+3. the ratios ours / official (below 1: ours is faster), and raw / official (the best ratio any
+   client could reach against this server);
+4. where our client's time goes: the top lines of a cProfile of its calling thread, which now
+   does all the client's work (the reading too).
 """
 from __future__ import annotations
 
 import argparse
+import cProfile
 import json
 import os
+import pstats
+import socket
 import statistics
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -27,8 +40,11 @@ sys.path[:0] = [str(REPO), str(REPO / "tests" / "kortex")]
 from neucf_hw.kortex import codec  # noqa: E402
 from neucf_hw.kortex.framing import TcpFrameReader, encode_tcp  # noqa: E402
 from neucf_hw.kortex.header import HeaderFields  # noqa: E402
-from neucf_hw.pb import Base_pb2  # noqa: E402
-from wire_server import ARM_STATE, GET_ARM_STATE, KEEP_ALIVE, WireServer  # noqa: E402
+from neucf_hw.pb import Base_pb2, Session_pb2  # noqa: E402
+from wire_server import ARM_STATE, CREATE_SESSION, GET_ARM_STATE, KEEP_ALIVE, WireServer  # noqa: E402
+
+SPIN_S = 250e-6
+KINDS = ("tcp", "udp")
 
 # The official client's side, written to a temp dir at run time and run by KORTEX_API_PYTHON.
 OFFICIAL_SCRIPT = r'''
@@ -62,7 +78,8 @@ for kind, port in (("tcp", tcp_port), ("udp", udp_port)):
         lat.append(time.perf_counter() - t0)
     session.CloseSession()
     transport.disconnect()
-    out[kind] = {"latencies": lat, "active_state": int(state.active_state)}
+    out[kind] = lat
+    out["active_state"] = int(state.active_state)
 out["errors"] = errors[:5]
 import google.protobuf
 from google.protobuf.internal import api_implementation
@@ -100,7 +117,8 @@ def bench_codec(n: int) -> dict[str, float]:
     return results
 
 
-def bench_ours(ws: WireServer, kind: str, calls: int, warmup: int) -> dict[str, float]:
+def bench_in_process(ws: WireServer, kind: str, calls: int, warmup: int) -> list[float]:
+    """Our client in the server's process (one GIL for both)."""
     client = ws.login(kind)
     try:
         call = client.router.call
@@ -114,81 +132,215 @@ def bench_ours(ws: WireServer, kind: str, calls: int, warmup: int) -> dict[str, 
         assert state == ARM_STATE
     finally:
         client.close()
-    return summary(lat)
+    return lat
 
 
-def ours_client_process(host: str, tcp_port: int, udp_port: int, calls: int, warmup: int) -> None:
-    """Our client alone in its own process (as the official client runs), printing JSON latencies."""
+# ------------------------------------------------------------- client processes
+def timed(fn, calls: int, warmup: int) -> list[float]:
+    for _ in range(warmup):
+        fn()
+    lat = []
+    for _ in range(calls):
+        t0 = time.perf_counter()
+        fn()
+        lat.append(time.perf_counter() - t0)
+    return lat
+
+
+def ours_process(tcp_port: int, udp_port: int, calls: int, warmup: int, spin_s: float, profile: int) -> dict:
+    """Our client alone in its own process; with ``profile``, also a cProfile of that many calls."""
     from neucf_hw.kortex.router import Router
     from neucf_hw.kortex.session import SessionManager
     from neucf_hw.kortex.transport import TcpTransport, UdpTransport
 
-    out = {}
-    for kind in ("tcp", "udp"):
-        transport = TcpTransport(host, tcp_port) if kind == "tcp" else UdpTransport(host, udp_port)
-        router = Router(transport)
+    out: dict = {}
+    for kind in KINDS:
+        transport = TcpTransport("127.0.0.1", tcp_port) if kind == "tcp" else UdpTransport("127.0.0.1", udp_port)
+        router = Router(transport, spin_s=spin_s)
         session = SessionManager(router)
         session.create("admin", "admin")
-        for _ in range(warmup):
-            router.call(GET_ARM_STATE, response_type=Base_pb2.ArmStateInformation)
-        lat = []
-        for _ in range(calls):
-            t0 = time.perf_counter()
-            router.call(GET_ARM_STATE, response_type=Base_pb2.ArmStateInformation)
-            lat.append(time.perf_counter() - t0)
+
+        def call() -> None:
+            assert router.call(GET_ARM_STATE, response_type=Base_pb2.ArmStateInformation) == ARM_STATE
+
+        out[kind] = timed(call, calls, warmup)
+        if profile and kind == "tcp":
+            prof = cProfile.Profile()
+            prof.runcall(lambda: [call() for _ in range(profile)])
+            out["profile"] = profile_rows(prof, profile)
         session.close()
         router.close()
-        out[kind] = lat
-    print(json.dumps(out))
+    return out
 
 
-def bench_ours_process(ws: WireServer, calls: int, warmup: int) -> dict[str, dict[str, float]]:
-    proc = subprocess.run([sys.executable, __file__, "--client-process", str(ws.tcp_port), str(ws.udp_port),
-                           str(calls), str(warmup)], capture_output=True, text=True, timeout=600)
+def profile_rows(prof: cProfile.Profile, calls: int, top: int = 14) -> list[str]:
+    """The functions with the most own time, in microseconds per round trip."""
+    stats = pstats.Stats(prof).stats  # (file, line, name) -> (primitive calls, calls, own, cumulative, callers)
+    rows = sorted(stats.items(), key=lambda kv: kv[1][2], reverse=True)[:top]
+    total = sum(v[2] for v in stats.values())
+    out = [f"{'us/call':>8s} {'cum us':>8s} {'n/call':>6s}  function   (total {total / calls * 1e6:.1f} us/call)"]
+    for (file, line, name), (_, n, own, cum, _) in rows:
+        where = name if file == "~" else f"{Path(file).parent.name}/{Path(file).name}:{line}({name})"
+        out.append(f"{own / calls * 1e6:8.1f} {cum / calls * 1e6:8.1f} {n / calls:6.1f}  {where}")
+    return out
+
+
+def raw_process(tcp_port: int, udp_port: int, calls: int, warmup: int) -> dict:
+    """The least a client can do: send a pre-encoded request, one recv for the reply, no decoding."""
+    info = Session_pb2.CreateSessionInfo(username="admin", password="admin", session_inactivity_timeout=60000,
+                                         connection_inactivity_timeout=60000)
+    out = {}
+    for kind in KINDS:
+        if kind == "tcp":
+            sock = socket.create_connection(("127.0.0.1", tcp_port))
+            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            wrap, skip = encode_tcp, 12
+        else:
+            sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            sock.connect(("127.0.0.1", udp_port))
+            wrap, skip = (lambda frame: frame), 0
+        sock.sendall(wrap(codec.request(CREATE_SESSION, 0, 1, info)))
+        session_id = codec.decode(sock.recv(1 << 16)[skip:]).header.session_id
+        request = wrap(codec.request(GET_ARM_STATE, session_id, 2))
+        expected = len(wrap(codec.response(codec.decode(request[skip:]).header, session_id, ARM_STATE)))
+
+        def call() -> None:
+            sock.sendall(request)
+            assert len(sock.recv(1 << 16)) == expected  # one response per recv on loopback
+
+        out[kind] = timed(call, calls, warmup)
+        sock.close()
+    return out
+
+
+def echo_process(port: int, calls: int, warmup: int) -> dict:
+    """A bare Python TCP echo: 40 bytes (a Kortex request's size) there and back."""
+    sock = socket.create_connection(("127.0.0.1", port))
+    sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    data = b"x" * 40
+
+    def call() -> None:
+        sock.sendall(data)
+        assert len(sock.recv(1 << 16)) == len(data)
+
+    lat = timed(call, calls, warmup)
+    sock.close()
+    return {"tcp": lat}
+
+
+# --------------------------------------------------------------- orchestration
+def run_json(cmd: list[str], env: dict | None = None) -> dict:
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=900)
     if proc.returncode != 0:
-        raise RuntimeError(f"our client process failed: {proc.stderr.strip()[-800:]}")
-    data = json.loads(proc.stdout.strip().splitlines()[-1])
-    return {kind: summary(data[kind]) for kind in ("tcp", "udp")}
+        raise RuntimeError(f"{cmd[1:3]} failed (exit {proc.returncode}): {proc.stderr.strip()[-800:]}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-def bench_official(ws: WireServer, calls: int, warmup: int) -> dict | str:
+def client_cmd(mode: str, *args: object) -> list[str]:
+    return [sys.executable, __file__, "--client", mode, *map(str, args)]
+
+
+class EchoServer:
+    """One-connection-at-a-time echo on a free loopback port, in a thread of this process."""
+
+    def __init__(self) -> None:
+        self.sock = socket.create_server(("127.0.0.1", 0))
+        self.port = self.sock.getsockname()[1]
+        threading.Thread(target=self._serve, daemon=True).start()
+
+    def _serve(self) -> None:
+        while True:
+            try:
+                conn, _ = self.sock.accept()
+            except OSError:
+                return
+            conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            with conn:
+                while data := conn.recv(1 << 16):
+                    conn.sendall(data)
+
+
+def official_setup(tmp: Path) -> tuple[Path, dict] | str:
     api_path, python = os.environ.get("KORTEX_API_PATH"), os.environ.get("KORTEX_API_PYTHON")
     if not api_path or not python:
         return "skipped: set KORTEX_API_PATH and KORTEX_API_PYTHON to compare with the official client"
     if not (Path(api_path) / "kortex_api").is_dir() or not Path(python).exists():
         return f"skipped: no kortex_api under {api_path} or no Python at {python}"
-    with tempfile.TemporaryDirectory() as tmp:
-        script = Path(tmp) / "official_roundtrip.py"
-        script.write_text(OFFICIAL_SCRIPT)
-        env = dict(os.environ, PYTHONPATH=api_path)
-        proc = subprocess.run([python, str(script), "127.0.0.1", str(ws.tcp_port), str(ws.udp_port), str(calls),
-                               str(warmup)], capture_output=True, text=True, env=env, timeout=600)
-    if proc.returncode != 0:
-        return f"failed (exit {proc.returncode}): {proc.stderr.strip()[-800:]}"
-    data = json.loads(proc.stdout.strip().splitlines()[-1])
-    out = {}
-    for kind in ("tcp", "udp"):
-        assert data[kind]["active_state"] == ARM_STATE.active_state
-        out[kind] = summary(data[kind]["latencies"])
-    out["errors"] = data["errors"]
-    out["protobuf"] = data["protobuf"]
-    return out
+    script = tmp / "official_roundtrip.py"
+    script.write_text(OFFICIAL_SCRIPT)
+    return script, dict(os.environ, PYTHONPATH=api_path)
+
+
+def run_rounds(ws: WireServer, echo: EchoServer, args: argparse.Namespace, tmp: Path) -> tuple[dict, dict]:
+    """Each client in its own process, taking turns; returns latencies per row and extras."""
+    official = official_setup(tmp)
+    n, warm = max(1, args.calls // args.rounds), args.warmup
+    ports = (ws.tcp_port, ws.udp_port)
+    runs: dict[str, tuple[list[str], dict | None]] = {
+        "bare Python echo": (client_cmd("echo", *ports, n, warm, echo.port), None),
+        "raw client": (client_cmd("raw", *ports, n, warm), None),
+        "ours": (client_cmd("ours", *ports, n, warm, 0.0, 0), None),
+        "ours, spin 250 us": (client_cmd("ours", *ports, n, warm, SPIN_S, 0), None),
+    }
+    if not isinstance(official, str):
+        script, env = official
+        runs["official"] = ([env["KORTEX_API_PYTHON"], str(script), "127.0.0.1", *map(str, ports), str(n), str(warm)],
+                            env)
+    rows: dict[str, list[float]] = {}
+    extras: dict = {"official": official if isinstance(official, str) else ""}
+    for _ in range(args.rounds):
+        for name, (cmd, env) in runs.items():
+            data = run_json(cmd, env)
+            assert data.get("active_state", ARM_STATE.active_state) == ARM_STATE.active_state, data["active_state"]
+            for kind in KINDS:
+                if kind in data:
+                    rows.setdefault(f"{name} {kind}", []).extend(data[kind])
+            extras["errors"] = data.get("errors") or extras.get("errors")
+            extras["protobuf"] = data.get("protobuf") or extras.get("protobuf")
+    extras["profile"] = run_json(client_cmd("ours", *ports, 10, warm, 0.0, args.profile_calls), None)["profile"]
+    return rows, extras
+
+
+def client_main(mode: str, rest: list[str]) -> int:
+    import logging
+
+    logging.disable(logging.WARNING)
+    tcp_port, udp_port, calls, warmup = map(int, rest[:4])
+    if mode == "ours":
+        out = ours_process(tcp_port, udp_port, calls, warmup, float(rest[4]), int(rest[5]))
+    elif mode == "raw":
+        out = raw_process(tcp_port, udp_port, calls, warmup)
+    else:
+        out = echo_process(int(rest[4]), calls, warmup)
+    print(json.dumps(out))
+    return 0
+
+
+def print_ratios(stats: dict[str, dict[str, float]], extras: dict) -> None:
+    print("\n3. ratios, each client in its own process (below 1: faster than the official client)")
+    for name in ("ours", "ours, spin 250 us", "raw client"):
+        for kind in KINDS:
+            o, r = stats.get(f"{name} {kind}"), stats.get(f"official {kind}")
+            if o and r:
+                print(f"   {name + ' / official ' + kind:<34s} p50 {o['p50'] / r['p50']:.2f}   "
+                      f"p99 {o['p99'] / r['p99']:.2f}   mean {o['mean'] / r['mean']:.2f}")
+    print(f"   (official client ran with {extras['protobuf']})")
+    if extras.get("errors"):
+        print(f"   official client reported errors: {extras['errors']}")
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--calls", type=int, default=5000, help="timed round trips per client and transport")
+    ap.add_argument("--rounds", type=int, default=3, help="turns the clients take (calls are split over them)")
     ap.add_argument("--warmup", type=int, default=200)
     ap.add_argument("--codec-frames", type=int, default=50000)
-    ap.add_argument("--client-process", nargs=4, type=int, metavar=("TCP", "UDP", "CALLS", "WARMUP"),
-                    help=argparse.SUPPRESS)
+    ap.add_argument("--profile-calls", type=int, default=2000)
+    ap.add_argument("--client", nargs="+", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.client:
+        return client_main(args.client[0], args.client[1:])
     import logging
-
-    if args.client_process:
-        logging.disable(logging.WARNING)
-        ours_client_process("127.0.0.1", *args.client_process)
-        return 0
 
     logging.disable(logging.WARNING)
     import google.protobuf
@@ -200,31 +352,26 @@ def main(argv: list[str] | None = None) -> int:
     for label, rate in bench_codec(args.codec_frames).items():
         print(f"   {label:<32s} {rate:>10,.0f} frames/s  ({1e6 / rate:.1f} us/frame)")
 
-    print(f"\n2. round trip of Base.GetArmState, {args.calls} calls after {args.warmup} warm-up (microseconds)")
-    rows = {}
-    with WireServer() as ws:
-        for kind in ("tcp", "udp"):  # client and server share one process (and its GIL)
-            rows[f"ours {kind} (in-process)"] = bench_ours(ws, kind, args.calls, args.warmup)
-        for kind, row in bench_ours_process(ws, args.calls, args.warmup).items():
-            rows[f"ours {kind}"] = row  # own process, like the official client below
-        official = bench_official(ws, args.calls, args.warmup)
-    if isinstance(official, dict):
-        for kind in ("tcp", "udp"):
-            rows[f"official {kind}"] = official[kind]
-    print(f"   {'client':<26s} {'p50':>8s} {'p99':>8s} {'mean':>8s}")
-    for name, s in rows.items():
-        print(f"   {name:<26s} {s['p50']:8.1f} {s['p99']:8.1f} {s['mean']:8.1f}")
-    if isinstance(official, dict):
-        print("\n3. ratio ours / official, each client in its own process (below 1: ours is faster)")
-        for kind in ("tcp", "udp"):
-            o, r = rows[f"ours {kind}"], rows[f"official {kind}"]
-            print(f"   {kind}: p50 {o['p50'] / r['p50']:.2f}   p99 {o['p99'] / r['p99']:.2f}   "
-                  f"mean {o['mean'] / r['mean']:.2f}")
-        print(f"   (official client ran with {official['protobuf']})")
-        if official["errors"]:
-            print(f"   official client reported errors: {official['errors']}")
+    print(f"\n2. round trip of Base.GetArmState, {args.calls} calls in {args.rounds} rounds after {args.warmup} "
+          "warm-up each (microseconds)")
+    echo = EchoServer()
+    with WireServer() as ws, tempfile.TemporaryDirectory() as tmp:
+        rows = {f"ours {kind}, in the server's process": bench_in_process(ws, kind, args.calls, args.warmup)
+                for kind in KINDS}
+        more, extras = run_rounds(ws, echo, args, Path(tmp))
+        rows.update(more)
+    stats = {name: summary(lat) for name, lat in rows.items()}
+    print(f"   {'client':<38s} {'p50':>8s} {'p99':>8s} {'mean':>8s}")
+    for name, s in stats.items():
+        print(f"   {name:<38s} {s['p50']:8.1f} {s['p99']:8.1f} {s['mean']:8.1f}")
+    if extras["official"]:
+        print(f"\n3. official client: {extras['official']}")
     else:
-        print(f"\n3. official client: {official}")
+        print_ratios(stats, extras)
+    print(f"\n4. profile of our client's calling thread, TCP, {args.profile_calls} calls (cProfile adds its own cost;"
+          " poll/recv = waiting for the server)")
+    for line in extras["profile"]:
+        print(f"   {line}")
     return 0
 
 
