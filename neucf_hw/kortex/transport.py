@@ -67,12 +67,14 @@ class Transport:
         sock = self._sock
         if sock is None or self._closed.is_set():
             raise self._closed_error()
-        data = self._recv_now(sock)
+        data = None
+        if spin > 0 or timeout <= 0:
+            data = self._recv_now(sock)
         if data is None and spin > 0:
             end = time.perf_counter() + min(spin, timeout)
             while data is None and time.perf_counter() < end:
                 data = self._recv_now(sock)
-        if data is None and timeout > 0:
+        if data is None and timeout > 0:  # (poll first: right after a send the answer is rarely there yet)
             try:
                 ready = self._reader_poll.poll(max(0, int(timeout * 1000 + 0.999)))
             except (OSError, ValueError) as exc:
