@@ -12,6 +12,7 @@ from __future__ import annotations
 import logging
 import select
 import socket
+import struct
 import threading
 import time
 from typing import Optional
@@ -22,6 +23,11 @@ from .framing import MAX_UDP_DATAGRAM, TcpFrameReader, check_udp, encode_tcp
 log = logging.getLogger(__name__)
 
 _RECV_BYTES = 1 << 16
+_WAIT_SLICE_S = 0.05  # longest a blocking read waits before the deadline is looked at again
+
+
+def _timeval(seconds: float) -> bytes:
+    return struct.pack("ll", int(seconds), int(seconds % 1 * 1e6))
 _POLL_IN = select.POLLIN | select.POLLPRI | select.POLLERR | select.POLLHUP
 
 
@@ -40,6 +46,7 @@ class Transport:
         self._watch_poll: Optional[select.poll] = None  # wait_readable's (poll objects are single-thread)
         self.lost: Optional[BaseException] = None
         self.peer: tuple[str, int] = ("", 0)
+        self._wait_slice = 0.0  # > 0: blocking reads time out after this long (see _adopt)
 
     @property
     def closed(self) -> bool:
@@ -50,6 +57,11 @@ class Transport:
 
     def _adopt(self, sock: socket.socket) -> None:
         self._sock = sock
+        try:  # a blocking recv gives up after this long (EAGAIN)
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO, _timeval(_WAIT_SLICE_S))
+            self._wait_slice = _WAIT_SLICE_S
+        except (OSError, AttributeError, struct.error):
+            self._wait_slice = 0.0  # poll + non-blocking recv instead
         self._reader_poll, self._watch_poll = select.poll(), select.poll()
         self._reader_poll.register(sock, _POLL_IN)
         self._watch_poll.register(sock, _POLL_IN)
@@ -74,14 +86,18 @@ class Transport:
             end = time.perf_counter() + min(spin, timeout)
             while data is None and time.perf_counter() < end:
                 data = self._recv_now(sock)
-        if data is None and timeout > 0:  # (poll first: right after a send the answer is rarely there yet)
+        if data is None and timeout > self._wait_slice > 0:
+            # one syscall that waits and reads (the socket's SO_RCVTIMEO bounds it); the answer
+            # is rarely there yet right after a send, so no non-blocking try first
+            data = self._recv(sock, 0)
+        elif data is None and timeout > 0:
             try:
                 ready = self._reader_poll.poll(max(0, int(timeout * 1000 + 0.999)))
             except (OSError, ValueError) as exc:
                 self._lost(exc)
                 raise self._closed_error() from None
             if ready:
-                data = self._recv_now(sock)
+                data = self._recv(sock, socket.MSG_DONTWAIT)
         if data is None:
             return []
         return self._frames(data)
@@ -97,9 +113,13 @@ class Transport:
             return True  # the socket is gone: the next receive reports it
 
     def _recv_now(self, sock: socket.socket) -> Optional[bytes]:
-        """What the socket holds now, None if nothing; raises when the connection is over."""
+        return self._recv(sock, socket.MSG_DONTWAIT)
+
+    def _recv(self, sock: socket.socket, flags: int) -> Optional[bytes]:
+        """What the socket holds (waiting up to ``_wait_slice`` unless MSG_DONTWAIT), None if
+        nothing; raises when the connection is over."""
         try:
-            data = sock.recv(self._recv_bytes, socket.MSG_DONTWAIT)
+            data = sock.recv(self._recv_bytes, flags)
         except (BlockingIOError, InterruptedError):
             return None
         except ConnectionRefusedError:

@@ -6,15 +6,15 @@ Prints:
    the test wire server (tests/kortex/wire_server.py: Session service + fixed GetArmState, no robot
    model), which runs in this process; every client runs in its own process:
    - the floors: a bare Python TCP echo (this machine's cost of a round trip between two Python
-     processes) and a raw client (one pre-encoded request, one ``recv``, nothing decoded: the
-     least any client can take against this server);
+     processes) and a minimal client (encode, send, one ``recv``, decode: the least any client
+     can take against this server);
    - our client (Transport + Router + SessionManager) as it is by default, and with a 250 us
      spin-wait (``Router(spin_s=...)``, ``spin_us`` in an arm URL);
    - if KORTEX_API_PATH (a folder holding the official ``kortex_api`` package) and
      KORTEX_API_PYTHON (a Python with protobuf 3.20.x) are set, the official client;
    the clients take turns over ``--rounds`` rounds, so drifting machine load hits all alike;
-3. the ratios ours / official (below 1: ours is faster), and raw / official (the best ratio any
-   client could reach against this server);
+3. the ratios ours / official (below 1: ours is faster), and minimal / official (about the best
+   ratio any client could reach against this server without spinning);
 4. where our client's time goes: the top lines of a cProfile of its calling thread, which now
    does all the client's work (the reading too).
 """
@@ -185,8 +185,9 @@ def profile_rows(prof: cProfile.Profile, calls: int, top: int = 14) -> list[str]
     return out
 
 
-def raw_process(tcp_port: int, udp_port: int, calls: int, warmup: int) -> dict:
-    """The least a client can do: send a pre-encoded request, one recv for the reply, no decoding."""
+def minimal_process(tcp_port: int, udp_port: int, calls: int, warmup: int) -> dict:
+    """The least a client must do: encode a request, send it, one recv, decode the frame and the
+    payload. No threads, no id matching, no timeouts."""
     info = Session_pb2.CreateSessionInfo(username="admin", password="admin", session_inactivity_timeout=60000,
                                          connection_inactivity_timeout=60000)
     out = {}
@@ -201,12 +202,12 @@ def raw_process(tcp_port: int, udp_port: int, calls: int, warmup: int) -> dict:
             wrap, skip = (lambda frame: frame), 0
         sock.sendall(wrap(codec.request(CREATE_SESSION, 0, 1, info)))
         session_id = codec.decode(sock.recv(1 << 16)[skip:]).header.session_id
-        request = wrap(codec.request(GET_ARM_STATE, session_id, 2))
-        expected = len(wrap(codec.response(codec.decode(request[skip:]).header, session_id, ARM_STATE)))
+        ids = iter(range(2, 1 << 30))
 
         def call() -> None:
-            sock.sendall(request)
-            assert len(sock.recv(1 << 16)) == expected  # one response per recv on loopback
+            sock.sendall(wrap(codec.request(GET_ARM_STATE, session_id, next(ids) & 0xFFFF)))
+            reply = codec.decode(sock.recv(1 << 16)[skip:])  # one response per recv on loopback
+            assert reply.parse(Base_pb2.ArmStateInformation) == ARM_STATE
 
         out[kind] = timed(call, calls, warmup)
         sock.close()
@@ -278,7 +279,7 @@ def run_rounds(ws: WireServer, echo: EchoServer, args: argparse.Namespace, tmp: 
     ports = (ws.tcp_port, ws.udp_port)
     runs: dict[str, tuple[list[str], dict | None]] = {
         "bare Python echo": (client_cmd("echo", *ports, n, warm, echo.port), None),
-        "raw client": (client_cmd("raw", *ports, n, warm), None),
+        "minimal client": (client_cmd("minimal", *ports, n, warm), None),
         "ours": (client_cmd("ours", *ports, n, warm, 0.0, 0), None),
         "ours, spin 250 us": (client_cmd("ours", *ports, n, warm, SPIN_S, 0), None),
     }
@@ -308,8 +309,8 @@ def client_main(mode: str, rest: list[str]) -> int:
     tcp_port, udp_port, calls, warmup = map(int, rest[:4])
     if mode == "ours":
         out = ours_process(tcp_port, udp_port, calls, warmup, float(rest[4]), int(rest[5]))
-    elif mode == "raw":
-        out = raw_process(tcp_port, udp_port, calls, warmup)
+    elif mode == "minimal":
+        out = minimal_process(tcp_port, udp_port, calls, warmup)
     else:
         out = echo_process(int(rest[4]), calls, warmup)
     print(json.dumps(out))
@@ -318,7 +319,7 @@ def client_main(mode: str, rest: list[str]) -> int:
 
 def print_ratios(stats: dict[str, dict[str, float]], extras: dict) -> None:
     print("\n3. ratios, each client in its own process (below 1: faster than the official client)")
-    for name in ("ours", "ours, spin 250 us", "raw client"):
+    for name in ("ours", "ours, spin 250 us", "minimal client"):
         for kind in KINDS:
             o, r = stats.get(f"{name} {kind}"), stats.get(f"official {kind}")
             if o and r:
@@ -346,8 +347,9 @@ def main(argv: list[str] | None = None) -> int:
     import google.protobuf
     from google.protobuf.internal import api_implementation
 
-    print(f"Kortex wire benchmark  (python {sys.version.split()[0]}, {os.cpu_count()} CPUs, "
-          f"protobuf {google.protobuf.__version__} ({api_implementation.Type()}))")
+    print(f"Kortex wire benchmark  (python {sys.version.split()[0]}, {os.cpu_count()} CPUs, load average "
+          f"{os.getloadavg()[0]:.1f}, protobuf {google.protobuf.__version__} ({api_implementation.Type()}))")
+    print("   (on an idle VM a woken process costs tens of microseconds, under load little: compare within a run)")
     print("\n1. codec: encode + TCP framing + reader + decode")
     for label, rate in bench_codec(args.codec_frames).items():
         print(f"   {label:<32s} {rate:>10,.0f} frames/s  ({1e6 / rate:.1f} us/frame)")
