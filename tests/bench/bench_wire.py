@@ -114,7 +114,22 @@ def bench_codec(n: int) -> dict[str, float]:
         dt = time.perf_counter() - t0
         assert msg.header.message_id == (n - 1) & 0xFFFF and msg.payload == body
         results[label] = n / dt
+    results["one RPC (request + reply, both ends)"] = n / codec_round_trip(n)
     return results
+
+
+def codec_round_trip(n: int) -> float:
+    """The codec work of one RPC as client and server do it: request, its decode, the response
+    (an ArmStateInformation), its decode and parse, all through TCP framing."""
+    client, server = TcpFrameReader(), TcpFrameReader()
+    t0 = time.perf_counter()
+    for i in range(n):
+        for frame in server.feed(encode_tcp(codec.request(GET_ARM_STATE, 0x1234, i & 0xFFFF))):
+            reply = codec.response(codec.decode(frame).header, 0x1234, ARM_STATE)
+            for back in client.feed(encode_tcp(reply)):
+                state = codec.decode(back).parse(Base_pb2.ArmStateInformation)
+    assert state == ARM_STATE
+    return time.perf_counter() - t0
 
 
 def bench_in_process(ws: WireServer, kind: str, calls: int, warmup: int) -> list[float]:
@@ -352,7 +367,8 @@ def main(argv: list[str] | None = None) -> int:
     print("   (on an idle VM a woken process costs tens of microseconds, under load little: compare within a run)")
     print("\n1. codec: encode + TCP framing + reader + decode")
     for label, rate in bench_codec(args.codec_frames).items():
-        print(f"   {label:<32s} {rate:>10,.0f} frames/s  ({1e6 / rate:.1f} us/frame)")
+        unit = "RPCs" if label.startswith("one RPC") else "frames"
+        print(f"   {label:<32s} {rate:>10,.0f} {unit}/s  ({1e6 / rate:.1f} us each)")
 
     print(f"\n2. round trip of Base.GetArmState, {args.calls} calls in {args.rounds} rounds after {args.warmup} "
           "warm-up each (microseconds)")
