@@ -9,7 +9,7 @@ import numpy as np
 from ..beacons import BeaconKind, BeaconState, Visibility
 from .calibration import CORNER_ORDER, Calibration
 
-_KIND_BGR = {BeaconKind.TARGET: (0, 140, 255), BeaconKind.STOP: (0, 200, 0)}
+KIND_BGR = {BeaconKind.TARGET: (0, 140, 255), BeaconKind.STOP: (0, 200, 0)}
 _CORNER_LABEL = {"bottom_right": "BR (0,0)", "bottom_left": "BL", "top_left": "TL", "top_right": "TR"}
 
 
@@ -38,7 +38,7 @@ def draw_calibration(image: np.ndarray, calib: Calibration, grid_cm: float = 10.
 def draw_beacons(image: np.ndarray, states: Sequence[BeaconState], radius_px: float = 40.0) -> np.ndarray:
     out = image.copy()
     for s in states:
-        col = _KIND_BGR.get(s.kind, (255, 255, 255))
+        col = KIND_BGR.get(s.kind, (255, 255, 255))
         c = (int(round(s.pixel[0])), int(round(s.pixel[1])))
         thick = 1 if s.visibility is Visibility.DISAPPEARED else 3
         cv2.circle(out, c, int(radius_px), col, thick, cv2.LINE_AA)

@@ -4,6 +4,7 @@
     neucf experiments [--scenario static_1,stop,...] [--repeats N] [--out DIR]
     neucf calibrate / detect / camera serve     (camera tools)
     neucf bringup --arm URL ...    the lab checklist for a real arm
+    neucf view / run --view        the live page (cli/view.py); neucf scene ...: balls on the emulator's table
     neucf emulator ...             same as kortex-emulator
 """
 from __future__ import annotations
@@ -69,6 +70,7 @@ def cmd_experiments(args, default_scenarios: str) -> int:
     from ..experiments.report import tables_markdown
     from ..experiments.runner import ExperimentPlan, run_experiments
     from ..experiments.scenarios import ScenarioError, load_builtin, load_scenario
+    from .view import watch
 
     names = [n.strip() for n in (args.scenario or default_scenarios).split(",") if n.strip()]
     try:
@@ -82,8 +84,8 @@ def cmd_experiments(args, default_scenarios: str) -> int:
     t0 = time.perf_counter()
     step, close = _progress(plan.trials(), not args.no_progress)
     try:
-        with _world(args) as world:
-            records = run_experiments(world, plan, out, progress=step)
+        with _world(args) as world, watch(args, world, plan.trials()) as live:
+            records = run_experiments(live.world, plan, out, progress=step, observer=live.observer)
     finally:
         close()
     wall = time.perf_counter() - t0
@@ -96,6 +98,8 @@ def cmd_experiments(args, default_scenarios: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .view import add_arguments as view_arguments, add_view_options
+
     p = argparse.ArgumentParser(prog="neucf", description="NeuCF reaching on a Kinova Gen3-lite (real or emulated)")
     p.add_argument("--log-level", default="WARNING")
     sub = p.add_subparsers(dest="command")
@@ -108,6 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--calib", help="calibration file with --arm (calib/NAME.yaml)")
         sp.add_argument("--no-progress", action="store_true", help="no progress bar")
         sp.add_argument("--setups", help="only these setup names, comma-separated (e.g. A,B)")
+        add_view_options(sp)
 
     run = sub.add_parser("run", help="the main job: static_1 with both controllers on the emulator")
     world_args(run)
@@ -120,8 +125,11 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("--repeats", type=int, default=3)
 
     from ..camera.cli import add_arguments as camera_arguments
+    from .scene import add_arguments as scene_arguments
 
     camera_arguments(sub)
+    view_arguments(sub)
+    scene_arguments(sub)
     try:
         from .bringup import add_arguments as bringup_arguments
 

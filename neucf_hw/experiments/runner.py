@@ -22,7 +22,7 @@ import time
 import zlib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Callable, Optional, Sequence
+from typing import TYPE_CHECKING, Callable, Optional, Sequence
 
 import numpy as np
 
@@ -33,6 +33,9 @@ from ..neucf import EndEffectorState, NeuCFController, NeuCFParams
 from .metrics import compute_record_metrics
 from .scenarios import Expected, Scenario, Setup
 from .world import World
+
+if TYPE_CHECKING:  # the live view's hooks (neucf_hw/view); None: nobody watches
+    from ..view.observer import RunObserver
 
 log = logging.getLogger(__name__)
 
@@ -219,7 +222,8 @@ def make_controller(kind: str, seed: int, duration_s: Optional[float], neucf_par
 
 
 def run_trial(world: World, scenario: Scenario, setup: Setup, repeat: int, controller: str, seed: int = 0,
-              duration_s: Optional[float] = None, neucf_params: Optional[NeuCFParams] = None) -> TrialResult:
+              duration_s: Optional[float] = None, neucf_params: Optional[NeuCFParams] = None,
+              observer: Optional["RunObserver"] = None) -> TrialResult:
     wall0 = time.perf_counter()
     arm = world.arm
     world.reset()
@@ -235,6 +239,8 @@ def run_trial(world: World, scenario: Scenario, setup: Setup, repeat: int, contr
     current_target_cm: Optional[tuple[float, float]] = None
     layout: dict[int, tuple] = {}  # scene id -> (kind, position, expected outcome) as placed
     traj = Trajectory()
+    if observer is not None:
+        observer.trial_started(scenario, setup, repeat, controller, ctrl, traj)
     t0 = world.now()
     onset = end = None
     settled_since: Optional[float] = None
@@ -278,6 +284,8 @@ def run_trial(world: World, scenario: Scenario, setup: Setup, repeat: int, contr
             current_target_cm = out.target_cm
         sent = arm.set_velocity(*out.velocity_cm_s)
         traj.add(now, fb.position_cm, fb.velocity_cm_s, sent, phase, activity)
+        if observer is not None:
+            observer.step(now, beacons, out, phase)
         speed = fb.speed_cm_s
         if onset is None and (phase == "moving" or speed > 1.0):
             onset = now
@@ -362,19 +370,21 @@ class ExperimentPlan:
 
 
 def _unstopped_operating_time(world: World, scenario: Scenario, setup: Setup, repeat: int, seed: int,
-                              neucf_params: Optional[NeuCFParams]) -> Optional[float]:
+                              neucf_params: Optional[NeuCFParams],
+                              observer: Optional["RunObserver"] = None) -> Optional[float]:
     """NeuCF's operating time for the same reach without the stop beacon (not recorded): the
     polynomial's duration T in a stop setup, so both plan the same reach at the same pace and
     differ only in how they react to the stop."""
     events = [e for e in setup.events if e.kind is not BeaconKind.STOP]
     probe = Setup(setup.name, events, setup.time_limit_s, Expected(reach_id=None, stop=False), setup.start_cm)
     return run_trial(world, scenario, probe, repeat, "neucf", seed=seed,
-                     neucf_params=neucf_params).operating_time_s
+                     neucf_params=neucf_params, observer=observer).operating_time_s
 
 
 def run_experiments(world: World, plan: ExperimentPlan, out_dir: Path,
                     progress: Optional[Callable[[str], None]] = None,
-                    neucf_params: Optional[NeuCFParams] = None) -> list[dict]:
+                    neucf_params: Optional[NeuCFParams] = None,
+                    observer: Optional["RunObserver"] = None) -> list[dict]:
     """Run the plan; write trajectories, results.json, tables and plots into ``out_dir``."""
     from .report import write_report
 
@@ -392,15 +402,17 @@ def run_experiments(world: World, plan: ExperimentPlan, out_dir: Path,
                 seed = 1000 * repeat + zlib.crc32(f"{scenario.name}/{setup.name}".encode()) % 997
                 for controller in plan.controllers:
                     result = run_trial(world, scenario, setup, repeat, controller, seed=seed,
-                                       duration_s=neucf_time, neucf_params=neucf_params)
+                                       duration_s=neucf_time, neucf_params=neucf_params, observer=observer)
                     if controller == "neucf":
                         neucf_time = result.operating_time_s
                         if setup.expected.stop:
                             neucf_time = _unstopped_operating_time(world, scenario, setup, repeat, seed,
-                                                                   neucf_params) or neucf_time
+                                                                   neucf_params, observer) or neucf_time
                     name = f"{scenario.name}_{setup.name}_r{repeat}_{controller}.csv"
                     result.trajectory.write_csv(traj_dir / name)
                     records.append(record_of(result, f"trajectories/{name}"))
+                    if observer is not None:
+                        observer.run_recorded(records[-1])
                     results.append(result)
                     if progress:
                         progress(f"{scenario.name}/{setup.name} r{repeat} {controller}")

@@ -20,6 +20,7 @@ log = logging.getLogger(__name__)
 class World:
     arm: ArmDriver
     camera_fps: float = 15.0
+    last_frame = None  # the camera frame the latest beacon states came from (read by the live view)
 
     def now(self) -> float:
         raise NotImplementedError
@@ -52,6 +53,7 @@ class EmulatorWorld(World):
         from ..pb import neucf_scene_pb2 as pb, neucf_scene_pb2_grpc as pbg
 
         self._pb = pb
+        self.scene_target = scene_target
         self._channel = grpc.insecure_channel(scene_target, options=[("grpc.max_receive_message_length", 64 << 20)])
         self.scene = pbg.SceneStub(self._channel)
         state = self.scene.GetState(pb.Empty(), timeout=5.0)
@@ -107,6 +109,7 @@ class EmulatorWorld(World):
             if frame is not None:
                 self._states = self.pipeline.process(frame).beacons
                 self._last_frame_t = frame.t
+                self.last_frame = frame
         return self._states
 
     def close(self) -> None:
@@ -161,6 +164,7 @@ class LabWorld(World):
                 continue
             with self._lock:
                 self._states = obs.beacons
+                self.last_frame = obs.frame
 
     def now(self) -> float:
         return time.monotonic() - self._t0
