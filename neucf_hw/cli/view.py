@@ -6,7 +6,8 @@ and lockstep pacing.
 
 Both Ctrl-C and the page's Stop button end a run the same way: a KeyboardInterrupt in the main
 thread, whose handler (``watch``) stops the arm through the driver and waits until the driver's
-feedback shows it at rest. With ``--view`` the page stays up after the run until Ctrl-C.
+feedback shows it at rest. With ``--view`` the page stays up until Ctrl-C after a run that ended
+or was stopped from the page (a Ctrl-C in the terminal ends it all at once).
 """
 from __future__ import annotations
 
@@ -18,10 +19,14 @@ import time
 from dataclasses import dataclass
 from typing import Any, Iterator, Optional
 
-from ..experiments.scenarios import DEFAULT_START_CM, Expected, Scenario, Setup
+from ..experiments.scenarios import DEFAULT_START_CM, BeaconEvent, Expected, Scenario, Setup
 
 PLAY_TIME_LIMIT_S = 3600.0
-PLAY = Scenario("play", [Setup("by_hand", [], PLAY_TIME_LIMIT_S, Expected(), DEFAULT_START_CM)],
+# A trial ends once the controller has reached or stopped and every scripted event is done; one
+# event at the time limit (removing a beacon that is not there, which the live world skips) keeps
+# a round of play open for the hour, so a person can reach, move, stop and switch at will.
+PLAY = Scenario("play", [Setup("by_hand", [BeaconEvent(PLAY_TIME_LIMIT_S, "remove", 0)], PLAY_TIME_LIMIT_S,
+                               Expected(), DEFAULT_START_CM)],
                 "an empty table: place, move and remove balls from the page or with neucf scene")
 
 
@@ -32,6 +37,7 @@ def add_view_options(p: argparse.ArgumentParser, default_view: bool = False) -> 
                    help="address the page is served on (default 127.0.0.1; any other needs a token)")
     p.add_argument("--view-port", type=int, default=8765, help="port of the page (default 8765; 0: any free port)")
     p.add_argument("--view-token", help="token the page asks for (default: none on loopback, a random one elsewhere)")
+    p.add_argument("--view-wait", action="store_true", help="start the run only once a page is open")
     p.add_argument("--pace", type=float, default=None,
                    help="emulated seconds per wall second in lockstep (default 1 with the view, else as fast as "
                         "possible; 0: as fast as possible)")
@@ -64,6 +70,7 @@ class Live:
     world: Any  # the world the runner should use (paced and watched when viewing)
     observer: Any  # RunObserver, or None without the view
     server: Any  # ViewServer, or None
+    stop: Any = None  # the page's StopAction, or None
 
 
 @contextlib.contextmanager
@@ -86,7 +93,8 @@ def watch(args: argparse.Namespace, world: Any, trials_total: Optional[int] = No
         yield live
     except KeyboardInterrupt:
         _stopped(live)
-        _linger(live.server)
+        if live.stop is not None and live.stop.requested:  # from the page: keep showing it
+            _linger(live.server)
         raise SystemExit(stopped_code)
     else:
         if live.observer is not None:
@@ -101,6 +109,7 @@ def _start(args: argparse.Namespace, world: Any, pace: Optional[float], trials_t
            viewing: bool) -> Live:
     from ..view.hub import Hub
     from ..view.live_world import LiveWorld
+    from ..view.actions import StopAction
     from ..view.observer import RunObserver
 
     hub = Hub()
@@ -108,14 +117,28 @@ def _start(args: argparse.Namespace, world: Any, pace: Optional[float], trials_t
     if not viewing:
         return live
     live.observer = RunObserver(hub, trials_total)
-    live.server = _serve(args, hub, world, live.observer, pace)
+    live.stop = StopAction(world.arm, live.observer)
+    live.server = _serve(args, hub, world, live.stop, pace)
+    if getattr(args, "view_wait", False):
+        live.observer.status("starting", "the run starts when a page is open")
+        _wait_for_page(live.server, hub)
     live.observer.status("running", "")
     return live
 
 
-def _serve(args: argparse.Namespace, hub: Any, world: Any, observer: Any, pace: Optional[float]) -> Any:
+def _wait_for_page(server: Any, hub: Any) -> None:
+    print(f"view: waiting for a page to open {server.url}", file=sys.stderr, flush=True)
+    try:
+        while hub.readers == 0:
+            time.sleep(0.05)
+    except KeyboardInterrupt:
+        server.stop()
+        raise SystemExit(130) from None
+
+
+def _serve(args: argparse.Namespace, hub: Any, world: Any, stop: Any, pace: Optional[float]) -> Any:
     from ..scene.client import SceneClient
-    from ..view.actions import SceneActions, StopAction
+    from ..view.actions import SceneActions
     from ..view.auth import is_loopback, new_token
     from ..view.server import ViewControls, ViewSettings, serve_view
 
@@ -128,7 +151,7 @@ def _serve(args: argparse.Namespace, hub: Any, world: Any, observer: Any, pace: 
         info["scene service"] = scene_target
         scene = SceneActions(SceneClient(scene_target, stub=world.scene))
     table = world.arm.table
-    controls = ViewControls(stop=StopAction(world.arm, observer), scene=scene, table_size_cm=table.table_size_cm,
+    controls = ViewControls(stop=stop, scene=scene, table_size_cm=table.table_size_cm,
                             arm_base_cm=tuple(float(v) for v in table.to_table(0.0, 0.0)), info=info)
     try:
         settings = ViewSettings(host=args.view_host, port=args.view_port, token=token)

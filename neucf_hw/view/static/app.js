@@ -319,32 +319,47 @@ const LUT = (() => {
   return lut;
 })();
 
-function drawHistory() {
-  const cv = $("history-canvas"), g = cv.getContext("2d");
-  g.fillStyle = "#12122e"; g.fillRect(0, 0, cv.width, cv.height);
-  const cols = view.history, n = 181;
-  if (!cols.length) { g.fillStyle = "#aaa"; g.font = "12px sans-serif"; g.fillText("no field history yet", 10, 20); return; }
-  const img = new ImageData(cols.length, n);
-  for (let c = 0; c < cols.length; c++) {
-    const col = cols[c];
+const hist = { canvas: document.createElement("canvas"), drawn: 0, from: -1 };  // columns drawn so far
+hist.canvas.width = HISTORY_MAX; hist.canvas.height = 181;
+
+function paintColumns(first) {  // history columns first.. onto the offscreen image, neuron 0 (0 deg) at the bottom
+  const cols = view.history, n = 181, count = cols.length - first;
+  if (count <= 0) return;
+  const img = new ImageData(count, n);
+  for (let c = 0; c < count; c++) {
+    const col = cols[first + c];
     for (let i = 0; i < n; i++) {
-      const p = ((n - 1 - i) * cols.length + c) * 4, q = col[i] * 3;  // neuron 0 (0 deg) at the bottom
+      const p = ((n - 1 - i) * count + c) * 4, q = col[i] * 3;
       img.data[p] = LUT[q]; img.data[p + 1] = LUT[q + 1]; img.data[p + 2] = LUT[q + 2]; img.data[p + 3] = 255;
     }
   }
-  const off = document.createElement("canvas"); off.width = cols.length; off.height = n;
-  off.getContext("2d").putImageData(img, 0, 0);
+  hist.canvas.getContext("2d").putImageData(img, first, 0);
+}
+
+function drawHistory() {
+  const cv = $("history-canvas"), g = cv.getContext("2d");
+  g.fillStyle = "#12122e"; g.fillRect(0, 0, cv.width, cv.height);
+  const cols = view.history;
+  if (!cols.length) { g.fillStyle = "#aaa"; g.font = "12px sans-serif"; g.fillText("no field history yet", 10, 20); hist.drawn = 0; return; }
+  if (hist.from !== view.historyFrom || hist.drawn > cols.length) { hist.from = view.historyFrom; hist.drawn = 0; }
+  paintColumns(hist.drawn);
+  hist.drawn = cols.length;
+  // the image fills the canvas at HISTORY_MAX / 2 columns (20 s) and is squeezed after that
   const width = Math.min(cv.width, Math.max(cols.length, cv.width * cols.length / HISTORY_MAX * 2));
   g.imageSmoothingEnabled = false;
-  g.drawImage(off, 0, 0, width, cv.height);
+  g.drawImage(hist.canvas, 0, 0, cols.length, 181, 0, 0, width, cv.height);
   g.font = "11px sans-serif";
-  view.events.forEach(([col, name, t], k) => {
+  const rowEnd = [];
+  for (const [col, name, t] of view.events) {
     const c = col - view.historyFrom;
-    if (c < 0 || c > cols.length) return;
-    const u = width * c / cols.length;
+    if (c < 0 || c > cols.length) continue;
+    const u = width * c / cols.length, label = `${name.replace("_", " ")} ${fmt(t, 1)} s`;
     g.strokeStyle = "#fff"; g.setLineDash([3, 3]); line(g, u, 0, u, cv.height); g.setLineDash([]);
-    g.fillStyle = "#fff"; g.fillText(`${name.replace("_", " ")} ${fmt(t, 1)} s`, u + 3, 12 + 12 * (k % 4));
-  });
+    let row = 0;
+    while (rowEnd[row] !== undefined && rowEnd[row] > u) row++;
+    rowEnd[row] = u + 6 + g.measureText(label).width;
+    g.fillStyle = "#fff"; g.fillText(label, u + 3, 12 + 13 * row);
+  }
 }
 
 // ------------------------------------------------------------------ records
@@ -367,6 +382,7 @@ $("stop-btn").onclick = async () => {
   const out = await res.json().catch(() => ({}));
   $("message").textContent = res.ok ? "stopping the arm..." : (out.error || `HTTP ${res.status}`);
 };
+view.toPx = toPx;  // table cm -> canvas px (tests click through it)
 const tc = $("table-canvas");
 tc.addEventListener("pointerdown", onPointerDown);
 tc.addEventListener("pointermove", onPointerMove);
