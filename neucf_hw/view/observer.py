@@ -11,7 +11,7 @@ from __future__ import annotations
 import itertools
 import time
 from dataclasses import dataclass, field
-from typing import Any, Optional, Sequence
+from typing import Any, NamedTuple, Optional, Sequence
 
 from ..beacons import BeaconState
 from .hub import Hub
@@ -32,8 +32,7 @@ class TrialContext:
     wall_start: float  # time.monotonic()
 
 
-@dataclass(frozen=True)
-class StepSample:
+class StepSample(NamedTuple):  # a tuple: built every control step, so as cheap as it gets
     t: float  # seconds since the trial started (the world's clock)
     phase: str
     beacons: Sequence[BeaconState]  # what the controller saw this step
