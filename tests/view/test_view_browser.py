@@ -129,6 +129,7 @@ def test_run_with_view_in_chromium(browser, tmp_path):
         rest = _js(page, "neucfView.run.rest")
         assert rest["at_rest"] and rest["speed_cm_s"] < 0.05, rest
         assert "arm at rest" in page.inner_text("#rest")
+        assert page.inner_text("#phase") == "stopped by the user" and float(page.inner_text("#speed")) < 0.05
         assert page.is_disabled("#stop-btn")
         before = scene.state().tool_cm
         after = scene.advance(0.5).tool_cm  # the emulator's clock runs on: nothing moves the arm any more

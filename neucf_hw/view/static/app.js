@@ -100,7 +100,7 @@ function render(msg) {
   rs.textContent = run.state + (run.trials_total ? ` · ${view.records.length}/${run.trials_total} runs` : "");
   rs.className = "badge " + run.state;
   $("stop-btn").disabled = !(view.hello && view.hello.stop && run.state === "running");
-  $("message").textContent = run.message || "";
+  $("message").textContent = run.rest ? "" : (run.message || "");
   if (run.rest) {
     const r = run.rest;
     $("rest").textContent = `${r.at_rest ? "arm at rest" : "arm NOT at rest"}: ${fmt(r.speed_cm_s, 3)} cm/s at ` +
@@ -108,12 +108,12 @@ function render(msg) {
   }
   const t = view.trial;
   $("trial").textContent = t ? `${t.scenario}/${t.setup} r${t.repeat} · ${t.controller}${t.probe ? " (probe, not recorded)" : ""}` : "no trial yet";
-  const s = view.state;
-  $("phase").textContent = s ? s.phase : "-";
-  $("speed").textContent = s ? fmt(s.speed) : "-";
+  const s = view.state, rest = run.rest;  // after a stop, the driver's reading replaces the last step's
+  $("phase").textContent = rest ? "stopped by the user" : (s ? s.phase : "-");
+  $("speed").textContent = rest ? fmt(rest.speed_cm_s) : (s ? fmt(s.speed) : "-");
   $("t-trial").textContent = s ? fmt(s.t, 1) : "-";
   $("elapsed").textContent = fmt(view.elapsed, 1);
-  $("tool-pos").textContent = s ? fmtPt(s.pos, 2) : "-";
+  $("tool-pos").textContent = rest ? fmtPt(rest.position_cm, 2) : (s ? fmtPt(s.pos, 2) : "-");
   $("target").textContent = s && s.target ? `${fmtPt(s.target, 1)} cm (#${s.target_id})` : "none";
   $("pause").textContent = view.fields && "pause" in view.fields ? fmt(view.fields.pause, 3) : "-";
   drawTable();
@@ -192,13 +192,13 @@ function drawArm(g) {
   const base = view.hello ? view.hello.base_cm : [26, -8.5];
   const [bu, bv] = toPx(base[0], base[1]);
   g.fillStyle = "#444"; g.fillRect(bu - 14, bv - 14, 28, 28);
-  const s = view.state;
-  const tool = s && s.pos ? s.pos : (view.scene && view.scene.ok ? view.scene.tool : null);
+  const s = view.state, rest = view.run && view.run.rest;
+  const tool = rest ? rest.position_cm : s && s.pos ? s.pos : (view.scene && view.scene.ok ? view.scene.tool : null);
   if (!tool) return;
   const [u, v] = toPx(tool[0], tool[1]);
   g.strokeStyle = "rgba(60,60,60,0.55)"; g.lineWidth = 10; line(g, bu, bv, u, v);
   g.beginPath(); g.arc(u, v, 7, 0, 2 * Math.PI); g.fillStyle = "#1f4fa0"; g.fill();
-  if (s && s.vel) { g.strokeStyle = "#1f4fa0"; g.lineWidth = 2; line(g, u, v, u - s.vel[0] * SCALE, v - s.vel[1] * SCALE); }
+  if (!rest && s && s.vel) { g.strokeStyle = "#1f4fa0"; g.lineWidth = 2; line(g, u, v, u - s.vel[0] * SCALE, v - s.vel[1] * SCALE); }
 }
 
 // ------------------------------------------------------------------ editing the table
