@@ -29,6 +29,7 @@ class StepClock:
 
     def __init__(self, inner) -> None:
         self.inner, self.enter, self.exit = inner, [], []
+        self.cpu, self.proc_cpu = [], []  # this thread's / the whole process's CPU time at each entry
 
     def __getattr__(self, name):
         return getattr(self.inner, name)
@@ -37,12 +38,17 @@ class StepClock:
         timed = abs(seconds - CONTROL_PERIOD_S) < 1e-9
         if timed:
             self.enter.append(time.perf_counter())
+            self.cpu.append(time.thread_time())
+            self.proc_cpu.append(time.process_time())
         self.inner.wait(seconds)
         if timed:
             self.exit.append(time.perf_counter())
 
     def per_step_ms(self) -> list[float]:
         return [1e3 * (b - a) for a, b in zip(self.enter, self.enter[1:]) if b - a < 1.0]
+
+    def cpu_ms(self, series) -> list[float]:
+        return [1e3 * (b - a) for a, b, t0, t1 in zip(series, series[1:], self.enter, self.enter[1:]) if t1 - t0 < 1.0]
 
     def busy_ms(self, sleep_of) -> list[float]:
         """Per step: the loop's own work plus the Advance RPC, without the pacing sleep."""
@@ -130,6 +136,8 @@ def _publish_cost() -> None:
 def _flat_out(rig, page, rounds: int, trials: int) -> None:
     _run(rig.world, None, 1)  # warm-up, not counted
     results: dict[str, list[float]] = {}
+    cpu: dict[str, list[float]] = {}
+    proc: dict[str, list[float]] = {}
     ticks: dict[str, list[float]] = {}
     for _ in range(rounds):
         for name, make, observer in _configs(rig, page):
@@ -139,10 +147,16 @@ def _flat_out(rig, page, rounds: int, trials: int) -> None:
             if "Chromium" in name:
                 ticks.setdefault(name, []).append((page.evaluate("neucfView.ticks") - n0) / (time.perf_counter() - t0))
             results.setdefault(name, []).extend(clock.per_step_ms())
+            cpu.setdefault(name, []).extend(clock.cpu_ms(clock.cpu))
+            proc.setdefault(name, []).extend(clock.cpu_ms(clock.proc_cpu))
     print("\nLockstep, as fast as it goes: wall time per control step (whole loop iteration)")
     for name, ms in results.items():
         extra = f"  (page got {statistics.fmean(ticks[name]):.1f} ticks/s)" if name in ticks else ""
         print(f"  {name:24s} {_stats(ms)}{extra}")
+    print("CPU time per control step: the control loop's own thread | the whole process (emulator, camera, server)")
+    for name in results:
+        print(f"  {name:24s} loop thread median {statistics.median(cpu[name]):5.2f} mean {statistics.fmean(cpu[name]):5.2f} ms"
+              f" | process median {statistics.median(proc[name]):5.2f} mean {statistics.fmean(proc[name]):5.2f} ms")
 
 
 def _paced(rig, page, rounds: int) -> None:
