@@ -24,12 +24,13 @@ from starlette.routing import Mount, Route, WebSocketRoute
 from starlette.staticfiles import StaticFiles
 from starlette.websockets import WebSocket, WebSocketDisconnect
 
+from ..camera.calibration import BALL_DIAMETER_CM
 from .actions import SceneActions, StopAction
 from .auth import ViewGuard, is_loopback
 from .frames import frame_data_url
 from .hub import Hub
 from .observer import FRAME
-from .ticks import TickBuilder
+from .ticks import HISTORY_MAX_COLUMNS, PATH_MAX_POINTS, TickBuilder
 
 log = logging.getLogger(__name__)
 
@@ -69,7 +70,9 @@ class ViewControls:
 
 def create_app(hub: Hub, controls: ViewControls, settings: ViewSettings) -> Any:
     hello = {"type": "hello", "table_cm": list(controls.table_size_cm), "base_cm": list(controls.arm_base_cm),
-             "scene": controls.scene is not None, "stop": controls.stop is not None, "info": controls.info}
+             "scene": controls.scene is not None, "stop": controls.stop is not None, "info": controls.info,
+             "history_columns": HISTORY_MAX_COLUMNS, "path_points": PATH_MAX_POINTS,
+             "ball_radius_cm": BALL_DIAMETER_CM / 2.0}
 
     async def index(request: Request):
         return FileResponse(STATIC_DIR / "index.html", headers={"cache-control": "no-store"})

@@ -1,8 +1,7 @@
 // NeuCF live view: one WebSocket of ticks from the run, drawn on canvases. Plain JS, no libraries.
 "use strict";
 
-const HISTORY_MAX = 1600;  // columns (25 ms control steps) kept for the history image
-const BALL_R_CM = 3.75;
+let HISTORY_MAX = 1, PATH_MAX = 1, BALL_R_CM = 1;  // history columns, path points kept, ball radius: the server's hello
 const SCALE = 10, PAD = 10, Y_MIN = -12;  // table drawing: px per cm, margin, room for the robot base
 const FIELD_SERIES = [
   ["reach", "reach planning f(u)", "#d0402b", true],
@@ -14,7 +13,7 @@ const FIELD_SERIES = [
 
 const view = {  // everything the page knows; tests read it too
   hello: null, run: null, trial: null, state: null, fields: null, scene: null, records: [],
-  path: { x: [], y: [] }, history: [], historyFrom: 0, events: [], ticks: 0, frames: 0, connected: false,
+  path: { x: [], y: [] }, pathFrom: 0, history: [], historyFrom: 0, events: [], ticks: 0, frames: 0, connected: false,
   elapsed: null, trialElapsed: null,
 };
 window.neucfView = view;
@@ -45,6 +44,10 @@ function setConn(on) {
 
 function onHello(msg) {
   view.hello = msg;
+  HISTORY_MAX = msg.history_columns; PATH_MAX = msg.path_points; BALL_R_CM = msg.ball_radius_cm;
+  const cv = $("table-canvas"), [W, H] = msg.table_cm;
+  cv.width = 2 * PAD + W * SCALE; cv.height = 2 * PAD + (H - Y_MIN) * SCALE;
+  hist.canvas.width = HISTORY_MAX; hist.drawn = 0;
   $("info").textContent = Object.entries(msg.info || {}).map(([k, v]) => `${k}: ${v}`).join(" · ");
   $("scene-hint").textContent = msg.scene
     ? "click the table to place a ball, drag one to move it, click it to remove it"
@@ -59,7 +62,7 @@ function onTick(msg) {
   if ("trial_elapsed_s" in msg) view.trialElapsed = msg.trial_elapsed_s;
   if (msg.trial) {
     view.trial = msg.trial; view.state = null; view.fields = null;
-    view.path = { x: [], y: [] }; view.history = []; view.historyFrom = 0; view.events = [];
+    view.path = { x: [], y: [] }; view.pathFrom = 0; view.history = []; view.historyFrom = 0; view.events = [];
   }
   if (msg.state) view.state = msg.state;
   if (msg.fields) view.fields = msg.fields;
@@ -73,8 +76,12 @@ function onTick(msg) {
 }
 
 function appendPath(p) {
-  view.path.x.length = p.from; view.path.y.length = p.from;
-  view.path.x.push(...p.x); view.path.y.push(...p.y);
+  if (p.from < view.pathFrom || p.from > view.pathFrom + view.path.x.length) { view.path = { x: [], y: [] }; view.pathFrom = p.from; }
+  const keep = p.from - view.pathFrom;
+  view.path.x.length = keep; view.path.y.length = keep;
+  for (let i = 0; i < p.x.length; i++) { view.path.x.push(p.x[i]); view.path.y.push(p.y[i]); }
+  const extra = view.path.x.length - PATH_MAX;
+  if (extra > 0) { view.path.x.splice(0, extra); view.path.y.splice(0, extra); view.pathFrom += extra; }
 }
 
 function appendHistory(h) {
