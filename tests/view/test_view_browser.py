@@ -9,8 +9,10 @@ tmp/artefacts/ (or $NEUCF_ARTEFACTS).
 """
 from __future__ import annotations
 
+import json
 import math
 import time
+import urllib.request
 
 import pytest
 
@@ -74,6 +76,11 @@ def _wait_phase(page, phases, timeout_s):
     names = "[" + ",".join(f"'{p}'" for p in phases) + "]"
     page.wait_for_function(f"neucfView.state && {names}.includes(neucfView.state.phase)", timeout=timeout_s * 1000)
     return _js(page, "neucfView.state")
+
+
+def _readers(url):
+    with urllib.request.urlopen(url + "api/state", timeout=5) as r:
+        return json.load(r)["readers"]
 
 
 def _balls(scene, kind):
@@ -182,6 +189,9 @@ def test_play_by_hand_in_chromium(browser, tmp_path):
         assert _eventually(lambda: _balls(scene, "stop"), lambda v: v == []) == []
         _wait_phase(page, ["moving", "reached"], 20)
         assert errors == []
+        assert _readers(url) == 1
+        page.close()  # a closed tab costs nothing: its reader is gone
+        assert _eventually(lambda: _readers(url), lambda n: n == 0) == 0
     finally:
         code = proc.interrupt()  # Ctrl-C: the same stop path as the page's button
         scene.close()
