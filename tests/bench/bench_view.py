@@ -2,8 +2,8 @@
 """What the live view costs the control loop: time per control step of a NeuCF static_1 trial on
 the embedded lockstep emulator (camera frame and detection, controller, driver RPCs, Advance),
 without the view, with the view served but no page open, and with one headless Chromium page
-attached (Debian's /usr/bin/chromium through Playwright). Configurations alternate, so machine
-load drifts hit them alike.
+attached (Debian's /usr/bin/chromium through Playwright). Configurations alternate, in reversed
+order every other round, so machine load drifts hit them alike.
 
     python tests/bench/bench_view.py [--rounds 3] [--trials 2] [--paced]
 
@@ -139,8 +139,9 @@ def _flat_out(rig, page, rounds: int, trials: int) -> None:
     cpu: dict[str, list[float]] = {}
     proc: dict[str, list[float]] = {}
     ticks: dict[str, list[float]] = {}
-    for _ in range(rounds):
-        for name, make, observer in _configs(rig, page):
+    for r in range(rounds):
+        configs = list(_configs(rig, page))
+        for name, make, observer in (configs if r % 2 == 0 else configs[::-1]):  # no config always first
             clock = StepClock(make())
             n0, t0 = (page.evaluate("neucfView.ticks") if page is not None else 0), time.perf_counter()
             _run(clock, observer, trials)
