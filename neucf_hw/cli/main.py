@@ -4,6 +4,7 @@
     neucf experiments [--scenario static_1,stop,...] [--repeats N] [--out DIR]
     neucf calibrate / detect / camera serve     (camera tools)
     neucf bringup --arm URL ...    the lab checklist for a real arm
+    neucf view / run --view        the live page (cli/view.py); neucf scene ...: balls on the emulator's table
     neucf emulator ...             same as kortex-emulator
 
 Errors are one line on stderr: exit 2 for bad input (arguments, files, an output folder that
@@ -75,16 +76,20 @@ def _plan(args, default_scenarios: str):
 def cmd_experiments(args, default_scenarios: str) -> int:
     from ..experiments.report import tables_markdown
     from ..experiments.runner import run_experiments
+    from .view import watch
 
     plan = _plan(args, default_scenarios)
     out = prepare_output(args)
     t0 = time.perf_counter()
-    with _log_to_folder(out), progress_bar(plan.trials(), not args.no_progress) as (step, say):
-        with open_world(args, say) as world:
-            try:
-                records = run_experiments(world, plan, out, progress=step, plots=args.plots)
-            except KeyboardInterrupt:
-                raise CliError(f"interrupted: the completed runs are kept in {out}", 130) from None
+    try:
+        with _log_to_folder(out), progress_bar(plan.trials(), not args.no_progress) as (step, say):
+            with open_world(args, say) as world, watch(args, world, plan.trials()) as live:
+                records = run_experiments(live.world, plan, out, progress=step, plots=args.plots,
+                                          observer=live.observer)
+    except SystemExit as stop:  # Ctrl-C or the page's Stop: the arm was stopped (cli/view.py watch)
+        if stop.code == 130:
+            raise CliError(f"interrupted: the completed runs are kept in {out}", 130) from None
+        raise
     wall = time.perf_counter() - t0
     print(tables_markdown(records))
     print()
@@ -105,23 +110,30 @@ def _positive_int(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .view import add_arguments as view_arguments, add_view_options
+
     p = argparse.ArgumentParser(prog="neucf", description="NeuCF reaching on a Kinova Gen3-lite (real or emulated)")
     p.add_argument("--log-level", default="WARNING", help="DEBUG, INFO, WARNING (default) or ERROR")
     sub = p.add_subparsers(dest="command")
     run = sub.add_parser("run", help="the main job: static_1 with both controllers on the emulator")
     add_world_arguments(run)
+    add_view_options(run)
     run.add_argument("--scenario", help="scenario names or files (default static_1)")
     run.add_argument("--repeats", type=_positive_int, default=1)
     exp = sub.add_parser("experiments", help="the paper's scenarios x setups x repeats x controllers")
     add_world_arguments(exp)
+    add_view_options(exp)
     exp.add_argument("--scenario", help=f"comma-separated: {DEFAULT_SCENARIOS} (default all) or scenario files")
     exp.add_argument("--repeats", type=_positive_int, default=3)
 
     from ..camera.cli import add_arguments as camera_arguments
     from .bringup import add_arguments as bringup_arguments
+    from .scene import add_arguments as scene_arguments
 
     camera_arguments(sub)
     bringup_arguments(sub)
+    view_arguments(sub)
+    scene_arguments(sub)
     emu = sub.add_parser("emulator", help="run the Gen3-lite emulator (same as kortex-emulator)", add_help=False)
     emu.add_argument("rest", nargs=argparse.REMAINDER)
     for sp in sub.choices.values():  # --log-level also after the sub-command

@@ -23,7 +23,7 @@ import time
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Optional
+from typing import TYPE_CHECKING, Callable, Optional
 
 from ..arm import ArmTimeoutError
 from ..beacons import BeaconKind
@@ -34,6 +34,9 @@ from .records import ResultsStore, Trajectory, TrialResult, record_of
 from .scenarios import Scenario, Setup
 from .script import EventScript, scene_id_near
 from .world import World
+
+if TYPE_CHECKING:  # the live view's hooks (neucf_hw/view); None: nobody watches
+    from ..view.observer import RunObserver
 
 log = logging.getLogger(__name__)
 
@@ -119,7 +122,7 @@ class _LoopState:
 
 
 def _control_step(world: World, ctrl, script: EventScript, view: BeaconView, base_cm, t0: float,
-                  traj: Trajectory, st: _LoopState):
+                  traj: Trajectory, st: _LoopState, observer: Optional["RunObserver"] = None):
     """One control period: events due, feedback, camera, controller, command. Returns (phase, speed, now)."""
     arm = world.arm
     script.play(world, world.now() - t0, st.onset, st.target_cm, st.hand_cm)
@@ -139,6 +142,8 @@ def _control_step(world: World, ctrl, script: EventScript, view: BeaconView, bas
     else:
         sent = arm.set_velocity(*out.velocity_cm_s)
     traj.add(now, fb.position_cm, fb.velocity_cm_s, sent, out.phase.value, out.activity, out.target_cm)
+    if observer is not None:
+        observer.step(now, beacons, out, out.phase.value)
     if st.onset is None and (out.phase is Phase.MOVING or fb.speed_cm_s > 1.0):
         st.onset = now
     if out.phase in TERMINAL_PHASES:
@@ -149,7 +154,7 @@ def _control_step(world: World, ctrl, script: EventScript, view: BeaconView, bas
 
 def run_trial(world: World, scenario: Scenario, setup: Setup, repeat: int, controller: str, seed: int = 0,
               duration_s: Optional[float] = None, neucf_params: Optional[NeuCFParams] = None,
-              pace: Optional[Pace] = None) -> TrialResult:
+              pace: Optional[Pace] = None, observer: Optional["RunObserver"] = None) -> TrialResult:
     """One trial; ``pace`` (or just ``duration_s``) is the context a controller takes its pace and
     command path from (default: the position path)."""
     wall0 = time.perf_counter()
@@ -162,10 +167,12 @@ def run_trial(world: World, scenario: Scenario, setup: Setup, repeat: int, contr
     base_cm = arm.table.to_table(0.0, 0.0)  # where the arm's silhouette starts in the camera's view
     script, view, settle = EventScript(setup.events, setup.start_cm), BeaconView(), SettleDetector()
     traj, st = Trajectory(), _LoopState(command=pace.command)
+    if observer is not None:
+        observer.trial_started(scenario, setup, repeat, controller, ctrl, traj)
     t0 = world.now()
     try:
         while world.now() - t0 <= setup.time_limit_s + 1e-9:
-            phase, speed, now = _control_step(world, ctrl, script, view, base_cm, t0, traj, st)
+            phase, speed, now = _control_step(world, ctrl, script, view, base_cm, t0, traj, st, observer)
             if settle.update(phase, speed, now, script):
                 break
             world.wait(CONTROL_PERIOD_S)
@@ -201,12 +208,13 @@ def trial_seed(scenario: Scenario, setup: Setup, repeat: int) -> int:
 
 
 def _single_reach_time(world: World, scenario: Scenario, setup: Setup, repeat: int, controller: str, seed: int,
-                       command: str, neucf_params: Optional[NeuCFParams]) -> Optional[float]:
+                       command: str, neucf_params: Optional[NeuCFParams],
+                       observer: Optional["RunObserver"] = None) -> Optional[float]:
     """The pace setter's operating time for the same setup's opening scene alone (not recorded):
     the single reach that paces the others' first leg (and, in a stop setup, their whole reach, so
     both plan the same reach at the same pace and differ only in how they react to the stop)."""
     return run_trial(world, scenario, setup.without_cues(), repeat, controller, seed=seed,
-                     neucf_params=neucf_params, pace=Pace(command=command)).operating_time_s
+                     neucf_params=neucf_params, pace=Pace(command=command), observer=observer).operating_time_s
 
 
 def _has_cues(setup: Setup) -> bool:
@@ -214,36 +222,40 @@ def _has_cues(setup: Setup) -> bool:
 
 
 def run_cell(world: World, plan: ExperimentPlan, scenario: Scenario, setup: Setup, repeat: int,
-             on_result: Callable[[TrialResult], None], neucf_params: Optional[NeuCFParams] = None) -> None:
+             on_result: Callable[[TrialResult], None], neucf_params: Optional[NeuCFParams] = None,
+             observer: Optional["RunObserver"] = None) -> None:
     """Every controller of the plan on one (scenario, setup, repeat); the first sets the pace."""
     seed = trial_seed(scenario, setup, repeat)
     pace = Pace(command=plan.command)
     for i, controller in enumerate(plan.controllers):
         result = run_trial(world, scenario, setup, repeat, controller, seed=seed, neucf_params=neucf_params,
-                           pace=pace)
+                           pace=pace, observer=observer)
         if i == 0:
             total = result.operating_time_s
-            single = (_single_reach_time(world, scenario, setup, repeat, controller, seed, plan.command, neucf_params)
-                      if _has_cues(setup) else total) or total
+            single = (_single_reach_time(world, scenario, setup, repeat, controller, seed, plan.command, neucf_params,
+                                         observer) if _has_cues(setup) else total) or total
             pace = Pace(single if setup.expected.stop else total, first_leg_s=single, command=plan.command)
         on_result(result)
 
 
 def run_experiments(world: World, plan: ExperimentPlan, out_dir: Path,
                     progress: Optional[Callable[[str], None]] = None,
-                    neucf_params: Optional[NeuCFParams] = None, plots: str = "examples") -> list[dict]:
+                    neucf_params: Optional[NeuCFParams] = None, plots: str = "examples",
+                    observer: Optional["RunObserver"] = None) -> list[dict]:
     """Run the plan; each finished run is kept at once in ``out_dir`` (records.ResultsStore); the
     tables and plots are written at the end, or from what was kept when interrupted."""
     store = ResultsStore(out_dir)
 
     def keep(result: TrialResult) -> None:
-        store.add(result)
+        record = store.add(result)
+        if observer is not None:
+            observer.run_recorded(record)
         if progress:
             progress(f"{result.scenario}/{result.setup} r{result.repeat} {result.controller}")
 
     try:
         for scenario, setup, repeat in plan.cells():
-            run_cell(world, plan, scenario, setup, repeat, keep, neucf_params)
+            run_cell(world, plan, scenario, setup, repeat, keep, neucf_params, observer)
     finally:
         if store.records:
             store.finish(plots)

@@ -23,6 +23,7 @@ LOCKSTEP_WATCHDOG_MS = 60_000
 class World:
     arm: ArmDriver
     camera_fps: float = 15.0
+    last_frame = None  # the camera frame the latest beacon states came from (read by the live view)
 
     def now(self) -> float:
         raise NotImplementedError
@@ -54,6 +55,7 @@ class EmulatorWorld(World):
         from ..pb import neucf_scene_pb2 as pb, neucf_scene_pb2_grpc as pbg
 
         self._pb = pb
+        self.scene_target = scene_target
         self._channel = grpc.insecure_channel(scene_target, options=[("grpc.max_receive_message_length", 64 << 20)])
         self.scene = pbg.SceneStub(self._channel)
         state = self.scene.GetState(pb.Empty(), timeout=5.0)
@@ -105,6 +107,7 @@ class EmulatorWorld(World):
             if frame is not None:
                 self._states = self.pipeline.process(frame).beacons
                 self._last_frame_t = frame.t
+                self.last_frame = frame
         return self._states
 
     def close(self) -> None:
@@ -170,6 +173,7 @@ class LabWorld(World):
             states = on_world_clock(obs.beacons, obs.frame.t, self.now())
             with self._lock:
                 self._states = states
+                self.last_frame = obs.frame
 
     def now(self) -> float:
         return time.monotonic() - self._t0
