@@ -21,6 +21,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-scene", action="store_true", help="do not serve the scene service")
     p.add_argument("--lockstep", action="store_true", help="emulator time advances only through Scene.Advance")
     p.add_argument("--speed-limit", type=float, help="tool linear speed limit in m/s (default and maximum 0.25)")
+    p.add_argument("--marker", action="store_true",
+                   help="fit the tool with the calibration marker (a magenta cap) for neucf calibrate-arm")
     p.add_argument("--user", action="append", metavar="NAME:PASSWORD", help="accepted credentials (default admin:admin)")
     p.add_argument("--log-level", default="INFO", help="DEBUG, INFO, WARNING (default INFO)")
     return p
@@ -37,6 +39,8 @@ def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
         changes["scene_port"] = None
     if args.lockstep:
         changes["lockstep"] = True
+    if args.marker:
+        changes["marker"] = replace(cfg.marker, enabled=True)
     if args.user:
         creds = {}
         for item in args.user:

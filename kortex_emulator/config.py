@@ -20,6 +20,24 @@ class CameraConfig:
 
 
 @dataclass
+class MarkerConfig:
+    """The calibration marker: a coloured cap on the back of the tool, on the tool axis (what
+    ``neucf calibrate-arm`` looks for). Off by default, as a real arm comes without one."""
+    enabled: bool = False
+    bgr: tuple[int, int, int] = (200, 60, 210)  # magenta (OpenCV hue ~152)
+    diameter_cm: float = 4.0
+    offset_m: float = 0.15  # along the tool axis, behind (above) the tool point
+
+    def validate(self, source: str) -> None:
+        if len(self.bgr) != 3 or not all(isinstance(v, int) and 0 <= v <= 255 for v in self.bgr):
+            raise ValueError(f"{source}: marker.bgr {self.bgr!r} must be three integers 0-255 (blue, green, red)")
+        if not 0.5 <= self.diameter_cm <= 20.0:
+            raise ValueError(f"{source}: marker.diameter_cm {self.diameter_cm} must be in [0.5, 20]")
+        if not 0.0 <= self.offset_m <= 0.5:
+            raise ValueError(f"{source}: marker.offset_m {self.offset_m} must be in [0, 0.5] m")
+
+
+@dataclass
 class EmulatorConfig:
     host: str = "127.0.0.1"
     port: int = 10000
@@ -30,6 +48,7 @@ class EmulatorConfig:
     credentials: dict[str, str] = field(default_factory=lambda: {"admin": "admin"})
     physics_dt: float = 0.001
     camera: CameraConfig = field(default_factory=CameraConfig)
+    marker: MarkerConfig = field(default_factory=MarkerConfig)
     # W (cm) -> base (m) placement of the table, 2x3; None: the robot model's default
     table_to_base: Optional[list[list[float]]] = None
     plane_z_m: Optional[float] = None
@@ -56,6 +75,8 @@ class EmulatorConfig:
             if bad:
                 raise ValueError(f"{source}: unknown camera setting(s) {sorted(bad)}; known: {sorted(cam_known)}")
             data["camera"] = CameraConfig(**cam)
+        if "marker" in data:
+            data["marker"] = _marker_from_dict(data["marker"] or {}, source)
         cfg = cls(**data)
         cfg.validate(source)
         return cfg
@@ -75,6 +96,20 @@ class EmulatorConfig:
             rows = self.table_to_base
             if len(rows) != 2 or any(len(r) != 3 for r in rows):
                 raise ValueError(f"{source}: table_to_base must be a 2x3 matrix (W cm -> base m)")
+        self.marker.validate(source)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
+
+
+def _marker_from_dict(data: Any, source: str) -> MarkerConfig:
+    if not isinstance(data, dict):
+        raise ValueError(f"{source}: marker must be a mapping (enabled, bgr, diameter_cm, offset_m)")
+    known = {f.name for f in fields(MarkerConfig)}
+    bad = set(data) - known
+    if bad:
+        raise ValueError(f"{source}: unknown marker setting(s) {sorted(bad)}; known: {sorted(known)}")
+    data = dict(data)
+    if "bgr" in data:
+        data["bgr"] = tuple(data["bgr"]) if isinstance(data["bgr"], (list, tuple)) else data["bgr"]
+    return MarkerConfig(**data)

@@ -20,6 +20,8 @@ import time
 from dataclasses import dataclass
 from typing import Optional
 
+import numpy as np
+
 from neucf_hw.kortex.errors import KortexError
 from neucf_hw.kortex.ids import uid
 from neucf_hw.pb import Base_pb2, Common_pb2, Errors_pb2
@@ -212,8 +214,22 @@ class EmulatorCore:
         pose = self.arm.tool_pose()
         return self.table.to_table(float(pose[0]), float(pose[1]))
 
+    def marker_cm(self) -> Optional[tuple[float, float, float]]:
+        """The calibration marker (config.marker) in W: x, y (cm) and its height above the table
+        plane (cm); None when the marker is off. It sits on the tool axis, offset_m behind the tool
+        point, so with the tool pointing down it is straight above the tool point."""
+        marker = self.config.marker
+        if not marker.enabled:
+            return None
+        from .robot.kinematics import rotation_from_euler_deg
+
+        pose = self.arm.tool_pose()
+        point = np.asarray(pose[:3]) - rotation_from_euler_deg(pose[3:]) @ np.array([0.0, 0.0, marker.offset_m])
+        x_cm, y_cm = self.table.to_table(float(point[0]), float(point[1]))
+        return x_cm, y_cm, (float(point[2]) - self.table.plane_z) * 100.0
+
     def make_scene(self):
-        from .scene.render import CameraModel, RenderOptions
+        from .scene.render import CameraModel, Marker, RenderOptions
         from .scene.scene import SceneModel
 
         cam = self.config.camera
@@ -227,7 +243,14 @@ class EmulatorCore:
             with self.lock:
                 return self.end_effector_cm()
 
-        return SceneModel((52.0, 47.0), camera, options, ee, table.to_table(0.0, 0.0), fps=cam.fps)
+        marker = self.config.marker
+
+        def cap() -> Optional[Marker]:
+            with self.lock:
+                where = self.marker_cm()
+            return None if where is None else Marker(*where, diameter_cm=marker.diameter_cm, bgr=tuple(marker.bgr))
+
+        return SceneModel((52.0, 47.0), camera, options, ee, table.to_table(0.0, 0.0), fps=cam.fps, marker=cap)
 
     def timestamp(self) -> tuple[int, int]:
         t = self.arm.time

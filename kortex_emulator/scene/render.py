@@ -134,12 +134,23 @@ class RenderOptions:
 
 
 @dataclass(frozen=True)
+class Marker:
+    """A flat coloured disc facing up (the calibration cap on the tool), ``height_cm`` above the table."""
+    x_cm: float
+    y_cm: float
+    height_cm: float
+    diameter_cm: float = 4.0
+    bgr: tuple[int, int, int] = (200, 60, 210)
+
+
+@dataclass(frozen=True)
 class Scene:
     beacons: Sequence[Ball] = ()
     table_size_cm: tuple[float, float] = TABLE_SIZE_CM
     end_effector_cm: tuple[float, float] | None = None  # draws the arm silhouette when set
     arm_base_cm: tuple[float, float] = (26.0, -14.0)
     arm_width_cm: float = 6.0
+    marker: Marker | None = None  # drawn over the arm
 
 
 @dataclass
@@ -150,6 +161,7 @@ class Rendered:
     beacon_cm: np.ndarray  # Nx2: each ball's resting point in W
     homography: np.ndarray = field(repr=False)  # table plane W cm -> pixel
     camera_center_cm: np.ndarray = field(repr=False)  # W, z down (so z = -height)
+    marker_px: np.ndarray | None = None  # image of the marker's centre, when the scene has one
 
 
 def table_corners_cm(table_size_cm: tuple[float, float]) -> np.ndarray:
@@ -334,6 +346,24 @@ class Renderer:
         cv2.line(img, tuple(map(int, p[0])), tuple(map(int, p[1])), col, width, cv2.LINE_AA, shift=4)
         cv2.circle(img, tuple(map(int, p[1])), int(round(0.6 * width * 16)), col, -1, cv2.LINE_AA, shift=4)
 
+    def _marker(self, img: np.ndarray, marker: Marker) -> np.ndarray:
+        """Draw the disc (exact anti-aliased coverage of its projected outline); returns the image of its centre."""
+        th = np.linspace(0.0, 2.0 * math.pi, 64, endpoint=False)
+        r = marker.diameter_cm / 2.0
+        rim = np.column_stack([marker.x_cm + r * np.cos(th), marker.y_cm + r * np.sin(th),
+                               np.full(th.shape, -marker.height_cm)])
+        centre = self.camera.project(np.array([[marker.x_cm, marker.y_cm, -marker.height_cm]]), self.table_size_cm)[0]
+        px = self.camera.project(rim, self.table_size_cm)
+        roi = self._roi(centre, float(np.max(np.linalg.norm(px - centre, axis=1))) + 3)
+        if roi is None:
+            return centre
+        x0, y0, x1, y1 = roi
+        cover = _convex_coverage(px - [x0, y0], y1 - y0, x1 - x0)[..., None]
+        col = np.array(marker.bgr, np.float32)[None, None, :] * self.gain[y0:y1, x0:x1, None]
+        sub = img[y0:y1, x0:x1].astype(np.float32)
+        img[y0:y1, x0:x1] = np.clip(sub * (1 - cover) + col * cover, 0, 255).astype(np.uint8)
+        return centre
+
     def render(self, scene: Scene = Scene()) -> Rendered:
         if tuple(map(float, scene.table_size_cm)) != self.table_size_cm:
             raise ValueError(f"scene table {scene.table_size_cm} != renderer table {self.table_size_cm}")
@@ -343,6 +373,7 @@ class Renderer:
                 self._shadow(img, b)
         centres = [self._ball(img, b) for b in scene.beacons]
         self._arm(img, scene)
+        marker_px = None if scene.marker is None else self._marker(img, scene.marker)
         if self._noise_pos is not None:
             h, w = self.camera.height, self.camera.width
             ox, oy = (int(v) for v in self._rng.integers(0, 32, 2))
@@ -357,6 +388,7 @@ class Renderer:
             beacon_cm=np.array([[b.x_cm, b.y_cm] for b in scene.beacons], float).reshape(-1, 2),
             homography=self.H.copy(),
             camera_center_cm=self.C.copy(),
+            marker_px=marker_px,
         )
 
 

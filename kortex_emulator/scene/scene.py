@@ -9,7 +9,7 @@ from typing import Callable, Optional
 import cv2
 import numpy as np
 
-from .render import CameraModel, RenderOptions, Renderer, Scene as RenderScene, Ball
+from .render import Ball, CameraModel, Marker, RenderOptions, Renderer, Scene as RenderScene
 
 KINDS = ("target", "stop")
 
@@ -29,12 +29,14 @@ class SceneError(ValueError):
 class SceneModel:
     def __init__(self, table_size_cm: tuple[float, float], camera: CameraModel,
                  options: RenderOptions, end_effector_cm: Callable[[], Optional[tuple[float, float]]],
-                 arm_base_cm: tuple[float, float], fps: float = 30.0) -> None:
+                 arm_base_cm: tuple[float, float], fps: float = 30.0,
+                 marker: Callable[[], Optional[Marker]] = lambda: None) -> None:
         self.table_size_cm = table_size_cm
         self.camera = camera
         self.fps = fps
         self._renderer = Renderer(camera, table_size_cm, options)
         self._end_effector_cm = end_effector_cm
+        self._marker = marker
         self.arm_base_cm = arm_base_cm
         self._beacons: dict[int, SceneBeacon] = {}
         self._ids = itertools.count(1)
@@ -90,7 +92,8 @@ class SceneModel:
     def render(self) -> np.ndarray:
         ee = self._end_effector_cm()
         scene = RenderScene(beacons=tuple(Ball(b.kind, b.x_cm, b.y_cm) for b in self.beacons()),
-                            table_size_cm=self.table_size_cm, end_effector_cm=ee, arm_base_cm=self.arm_base_cm)
+                            table_size_cm=self.table_size_cm, end_effector_cm=ee, arm_base_cm=self.arm_base_cm,
+                            marker=self._marker())
         image = self._renderer.render(scene).image
         self.frame_index += 1
         return image

@@ -20,3 +20,27 @@ class TableNotFoundError(CameraError):
 
 class CalibrationError(CameraError, ValueError):
     """A calibration file is unreadable or a field is invalid; the message names the field."""
+
+
+class ArmCalibrationError(CameraError):
+    """calibrate-arm cannot give a placement it can vouch for; the message says why and what to do."""
+
+
+class MarkerNotSeenError(ArmCalibrationError):
+    """The camera never found the arm's marker."""
+
+
+class TooFewPointsError(ArmCalibrationError):
+    """Fewer than three points are left to fit."""
+
+
+class CollinearPointsError(ArmCalibrationError):
+    """The points lie on a line: the table could not be told from its mirror image."""
+
+
+class CameraMismatchError(ArmCalibrationError):
+    """The camera's frames do not match the calibration file (another camera, or it has moved)."""
+
+
+class PoorFitError(ArmCalibrationError):
+    """The points do not fit one placement of the table (residuals or scale out of bounds)."""

@@ -128,6 +128,8 @@ def build_parser() -> argparse.ArgumentParser:
         bringup_arguments(sub)
     except ImportError:  # pragma: no cover - during development only
         pass
+    from .calibrate_arm import add_arguments as calibrate_arm_arguments
+    calibrate_arm_arguments(sub)
     emu = sub.add_parser("emulator", help="run the Gen3-lite emulator (same as kortex-emulator)", add_help=False)
     emu.add_argument("rest", nargs=argparse.REMAINDER)
     return p
