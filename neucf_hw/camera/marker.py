@@ -36,6 +36,9 @@ class MarkerConfig:
     # blob area over the disc's area on the table plane; a raised disc looks bigger (x plane_scale^2)
     min_area_frac: float = 0.3
     max_area_frac: float = 4.0
+    min_roundness: float = 0.6  # blob area over its enclosing circle's (a disc seen 50 deg off-axis: 0.64)
+    # how far beyond the table's edges to look: a raised marker appears farther out than the tool
+    search_margin_cm: float = 12.0
 
     def __post_init__(self) -> None:
         if not self.diameter_cm > 0:
@@ -52,30 +55,45 @@ class MarkerDetection:
 
 
 class MarkerDetector:
-    """Finds marker-coloured discs anywhere in the frame (the raised marker may appear beyond the table)."""
+    """Finds marker-coloured round blobs over the table and a margin around it (a raised marker
+    appears beyond the tool, so near an edge it may appear beyond the table)."""
 
     def __init__(self, calib: Calibration, config: MarkerConfig = MarkerConfig()) -> None:
         self.calib, self.config = calib, config
         r_px = config.diameter_cm / 2.0 * calib.px_per_cm()
         self.expected_area = math.pi * r_px * r_px
+        w, h = calib.resolution
+        m = config.search_margin_cm
+        tw, th = calib.table_size_cm
+        grown = calib.table_to_pixel(np.array([[-m, -m], [tw + m, -m], [tw + m, th + m], [-m, th + m]]))
+        self.search = np.zeros((h, w), np.uint8)
+        cv2.fillPoly(self.search, [np.round(grown).astype(np.int32)], 255)
 
     def detect(self, image: np.ndarray) -> list[MarkerDetection]:
         """Every plausible marker blob, largest first."""
         w, h = self.calib.resolution
         if image.ndim != 3 or image.shape[2] != 3 or image.shape[:2] != (h, w):
             raise ValueError(f"expected a {w}x{h} BGR image (the calibration's resolution), got shape {image.shape}")
-        mask = self.config.hsv.mask(cv2.cvtColor(image, cv2.COLOR_BGR2HSV))
+        mask = cv2.bitwise_and(self.config.hsv.mask(cv2.cvtColor(image, cv2.COLOR_BGR2HSV)), self.search)
         mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
-        n, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        n, labels, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
         lo, hi = self.config.min_area_frac * self.expected_area, self.config.max_area_frac * self.expected_area
         out = []
         for i in range(1, n):
             area = float(stats[i, cv2.CC_STAT_AREA])
-            if lo <= area <= hi:
+            if lo <= area <= hi and self._round(labels, stats[i], i) >= self.config.min_roundness:
                 u, v = (float(c) for c in centroids[i])
                 x, y = self.calib.pixel_to_table(np.array([[u, v]]))[0]
                 out.append(MarkerDetection((u, v), (float(x), float(y)), area))
         return sorted(out, key=lambda d: -d.area_px)
+
+    @staticmethod
+    def _round(labels: np.ndarray, stat: np.ndarray, i: int) -> float:
+        """Blob area over the area of its smallest enclosing circle (1 for a disc)."""
+        x, y, bw, bh, area = (int(v) for v in stat)
+        vv, uu = np.nonzero(labels[y:y + bh, x:x + bw] == i)
+        _, radius = cv2.minEnclosingCircle(np.column_stack([uu, vv]).astype(np.float32))
+        return area / (math.pi * (radius + 0.5) ** 2)
 
 
 def camera_nadir_cm(calib: Calibration) -> tuple[tuple[float, float], bool]:

@@ -6,7 +6,9 @@
 One line per check (PASS / FAIL / SKIP and the reason); the exit code is 1 when a check failed.
 Checks run in order; one whose prerequisite did not pass is skipped and names what it needs.
 Motions are small and slow: Home, a 4 cm square at 3 cm/s around the table centre (approached at
-10 cm/s), and a 5 cm/s velocity stream that is stopped. Motions in the table frame need the lab's
+10 cm/s), a 5 cm/s velocity stream that is stopped, and ``calibrate-arm --check``: three points at
+5 cm/s around the table centre where the camera must see the tool's marker within 5 mm of where the
+arm says it is. Motions in the table frame need the lab's
 calibration (``--calib`` with a ``table_to_base`` block); without it, on a real arm, they are skipped.
 """
 from __future__ import annotations
@@ -35,6 +37,7 @@ CORNER_TOL_CM = 0.2
 CAMERA_SECONDS = 1.5
 MIN_RATE_FRACTION = 0.8  # frames per second, of the source's nominal rate
 DRY_RUN_BEACON = ("target", 27.0, 35.0)
+ARM_CAMERA_SPEED_CM_S = 5.0
 
 
 class CheckFailed(Exception):
@@ -97,6 +100,8 @@ class Bringup:
             _Check("camera", "camera frames", self.check_camera,
                    skip_reason=lambda: None if self.camera_url else "no --camera given"),
             _Check("beacons", "beacons", self.check_beacons, ("camera", "calibration")),
+            _Check("arm_camera", "arm vs camera", self.check_arm_camera, ("home", "camera", "calibration"),
+                   skip_reason=self._table_missing),
         ]
 
     def _table_missing(self) -> Optional[str]:
@@ -427,6 +432,32 @@ class Bringup:
                          for d in best)
         return f"{len(best)} beacon(s) in the last frames: {seen}"
 
+    def check_arm_camera(self) -> str:
+        """``neucf calibrate-arm --check``: the camera sees the tool's marker where the arm says it is."""
+        from ..camera.arm_calibration import (MarkerSampler, Plan, RealTime, check_plane_scale, check_points,
+                                              check_start, run_check, table_box)
+        from ..camera.errors import ArmCalibrationError
+        from ..camera.sources import open_source
+        from ..datafile import read_data_file
+
+        if self.camera_calib is None:
+            raise CheckFailed("no camera calibration in the --calib file")
+        block = read_data_file(self.calib_path, "calibration file").get("arm_calibration") if self.calib_path else None
+        height = self.emulator.config.marker.offset_m * 100.0 if self.emulator is not None and block is None else None
+        scale, source = check_plane_scale(self.camera_calib, block, height)
+        table = self.arm.table
+        plan = Plan(check_points(table), table_box(table), ARM_CAMERA_SPEED_CM_S, table.tool_theta_deg)
+        try:
+            with open_source(self.camera_url) as src:
+                check_start(self.arm, plan.box)
+                outcome = run_check(self.arm, MarkerSampler(src, self.camera_calib), plan, RealTime(), table, scale)
+        except ArmCalibrationError as exc:
+            raise CheckFailed(str(exc)) from None
+        self.data = {"errors_cm": outcome.errors_cm.tolist(), "max_cm": outcome.max_cm, "plane_scale": scale}
+        if not outcome.ok:
+            raise CheckFailed(f"{outcome.summary()}: run neucf calibrate-arm")
+        return f"{outcome.summary()}; {source}"
+
 
 def _fmt(values, digits: int) -> str:
     return "[" + ", ".join(f"{v:.{digits}f}" for v in values) + "]"
@@ -439,7 +470,9 @@ def _line(r: CheckResult) -> str:
 def _start_dry_run_emulator(calib: Optional[str]):
     from kortex_emulator.emulator import Emulator, loopback_config
 
-    overrides: dict[str, Any] = {"lockstep": False}
+    from kortex_emulator.config import MarkerConfig
+
+    overrides: dict[str, Any] = {"lockstep": False, "marker": MarkerConfig(enabled=True)}
     if calib:  # emulate an arm placed as the calibration says, so the table frame is the same
         try:
             t = load_table_frame(calib)

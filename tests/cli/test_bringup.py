@@ -13,7 +13,7 @@ from kortex_emulator.emulator import Emulator, loopback_config
 from neucf_hw.cli.bringup import add_arguments, run_bringup
 
 ALL_CHECKS = ["url", "calibration", "tcp", "session", "udp", "product", "arm_state", "servoing", "limits", "home",
-              "square", "stop", "camera", "beacons"]
+              "square", "stop", "camera", "beacons", "arm_camera"]
 
 
 def closed_port() -> int:
