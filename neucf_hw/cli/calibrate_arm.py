@@ -135,6 +135,7 @@ def marker_config(args: argparse.Namespace):
 
 def make_plan(setup: Setup, args: argparse.Namespace):
     from ..camera.arm_calibration import Plan, SafeBox, check_points, grid_points, table_box
+    from ..camera.errors import ArmCalibrationError
 
     z = setup.table.plane_z_m if args.plane_z_m is None else args.plane_z_m
     try:
@@ -154,7 +155,7 @@ def make_plan(setup: Setup, args: argparse.Namespace):
 
             require_usable(points, "planned points")
         return Plan(points, box, args.speed_cm_s, setup.table.tool_theta_deg)
-    except ValueError as exc:
+    except (ValueError, ArmCalibrationError) as exc:  # ArmCalibrationError: planned points on a line
         raise UsageError(str(exc)) from None
 
 

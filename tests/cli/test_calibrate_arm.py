@@ -1,0 +1,239 @@
+"""`neucf calibrate-arm` against the emulator (lockstep, free loopback ports) with its table deliberately
+misplaced: 3 cm and 4 degrees from what the calibration file believes."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from kortex_emulator.config import CameraConfig, MarkerConfig
+from kortex_emulator.emulator import Emulator, loopback_config
+from neucf_hw.arm import load_table_frame
+from neucf_hw.camera.arm_fit import placement_difference
+from neucf_hw.camera.calibration import load_calibration
+
+from calib_arm_rig import (MISPLACED, TABLE, camera_url, hide_marker, lab_file, near, run_cli, tamper, tool_base)
+
+ROW1 = ((0.165, -0.18), (0.165, 0.0), (0.165, 0.18))  # the grid's first row, base frame (m)
+
+
+def start(**overrides) -> Emulator:
+    config = dict(table_to_base=MISPLACED.tolist(), marker=MarkerConfig(enabled=True))
+    config.update(overrides)
+    return Emulator(loopback_config(**config)).start()
+
+
+@pytest.fixture(scope="module")
+def emu():
+    emulator = start()
+    yield emulator
+    emulator.stop()
+
+
+def args(emu, calib) -> list[str]:
+    return ["--arm", emu.url, "--camera", camera_url(emu), "--calib", str(calib)]
+
+
+def test_recovers_the_true_placement_and_keeps_the_rest_of_the_file(emu, tmp_path) -> None:
+    calib = lab_file(tmp_path)
+    before = yaml.safe_load(calib.read_text())
+    code, out, err = run_cli(*args(emu, calib), "--yes")
+    assert code == 0, err
+    diff = placement_difference(load_table_frame(calib).matrix, MISPLACED, TABLE)
+    print(f"\nrecovered placement: off by {diff['max_mm']:.3f} mm (largest over the table's corners), "
+          f"{diff['centre_mm']:.3f} mm at the centre, {diff['rotation_deg']:+.4f} deg")
+    assert diff["max_mm"] < 2.0 and abs(diff["rotation_deg"]) < 0.2 and not diff["mirrored_differs"]
+    assert "fit: 9 points" in out and "turned +4.0" in out and "wrote table_to_base" in out
+    after = yaml.safe_load(calib.read_text())
+    assert {k: v for k, v in after.items() if k not in ("table_to_base", "arm_calibration")} == \
+        {k: v for k, v in before.items() if k != "table_to_base"}  # every other key kept, in order
+    assert list(after)[:len(before)] == list(before)
+    assert after["table_to_base"]["tool_theta_deg"] == [180.0, 0.0, -90.0]
+    assert calib.read_text().startswith("# neucf-hw camera calibration")
+    block = after["arm_calibration"]
+    assert block["points_used"] == 9 and block["points_dropped"] == [] and block["residuals_cm"]["rms"] < 0.05
+    assert abs(block["marker"]["height_cm"] - 15.0) < 0.3 and block["placement"]["mirrored"] is True
+    assert abs(block["change_from_previous"]["rotation_deg"] - 4.0) < 0.2
+    assert abs(block["change_from_previous"]["centre_mm"] - 30.0) < 2.0
+    assert ":***@" in block["arm"]  # the password is not written
+    load_calibration(calib)  # still a valid camera calibration
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["lab.yaml"]  # no temporary file left
+
+
+def test_check_reports_the_error_and_never_writes(emu, tmp_path) -> None:
+    calib = lab_file(tmp_path)
+    text = calib.read_text()
+    code, out, err = run_cli(*args(emu, calib), "--check", "--yes")
+    assert code == 1 and "camera vs arm at 3 points" in out
+    errors = [float(v) for v in out.split("errors [")[1].split("]")[0].split(",")]
+    assert all(15.0 < e < 45.0 for e in errors), errors  # the misplacement, in mm
+    assert calib.read_text() == text
+    assert run_cli(*args(emu, calib), "--yes")[0] == 0
+    text = calib.read_text()
+    code, out, err = run_cli(*args(emu, calib), "--check", "--yes")
+    errors = [float(v) for v in out.split("errors [")[1].split("]")[0].split(",")]
+    assert code == 0 and max(errors) < 1.0, out
+    assert "(last calibrate-arm)" in out and calib.read_text() == text
+
+
+def test_marker_never_seen(tmp_path) -> None:
+    bare = start(marker=MarkerConfig(enabled=False))
+    try:
+        calib = lab_file(tmp_path)
+        text = calib.read_text()
+        code, out, err = run_cli(*args(bare, calib), "--yes", "--grid", "2x2")
+    finally:
+        bare.stop()
+    assert code == 1 and len(err.splitlines()) == 1
+    assert "never saw the marker at any of the 4 points" in err and "unchanged" in err
+    assert calib.read_text() == text
+
+
+def test_fewer_than_three_points_seen(emu, tmp_path, monkeypatch) -> None:
+    tamper(monkeypatch, emu, lambda img, b: img if near(b, *ROW1[:2]) else hide_marker(img))
+    calib = lab_file(tmp_path)
+    text = calib.read_text()
+    code, out, err = run_cli(*args(emu, calib), "--yes", "--frames", "3")
+    assert code == 1 and "only 2 points where the camera saw the marker, need at least 3" in err
+    assert out.count("marker not seen (0 of 3 frames)") == 7
+    assert calib.read_text() == text
+
+
+def test_points_seen_on_a_line_only(emu, tmp_path, monkeypatch) -> None:
+    tamper(monkeypatch, emu, lambda img, b: img if near(b, *ROW1) else hide_marker(img))
+    calib = lab_file(tmp_path)
+    text = calib.read_text()
+    code, out, err = run_cli(*args(emu, calib), "--yes", "--frames", "3")
+    assert code == 1 and "the 3 points where the camera saw the marker lie on a line" in err
+    assert calib.read_text() == text
+
+
+def test_planned_points_on_a_line_are_refused_before_moving(emu, tmp_path) -> None:
+    calib = lab_file(tmp_path)
+    text, pose = calib.read_text(), tool_base(emu)
+    code, out, err = run_cli(*args(emu, calib), "--yes", "--points", "0.2,-0.1;0.3,0.0;0.4,0.1")
+    assert code == 2 and "the 3 planned points lie on a line" in err and len(err.splitlines()) == 1
+    assert np.allclose(tool_base(emu), pose, atol=1e-6) and calib.read_text() == text
+
+
+def test_a_far_off_detection_is_dropped_and_reported(emu, tmp_path, monkeypatch) -> None:
+    import cv2
+
+    def decoy(img, b):
+        if not near(b, (0.305, 0.0)):
+            return img
+        img = hide_marker(img)
+        cv2.circle(img, (700, 500), 30, (200, 60, 210), -1)  # something magenta, 10 cm away
+        return img
+
+    tamper(monkeypatch, emu, decoy)
+    calib = lab_file(tmp_path)
+    code, out, err = run_cli(*args(emu, calib), "--yes", "--frames", "3")
+    assert code == 0, err
+    assert "dropped point 5: seen" in out and "cm from where the other points put it" in out
+    assert "fit: 8 points" in out
+    block = yaml.safe_load(calib.read_text())["arm_calibration"]
+    assert [d["point"] for d in block["points_dropped"]] == [5]
+    diff = placement_difference(load_table_frame(calib).matrix, MISPLACED, TABLE)
+    assert diff["max_mm"] < 2.0 and abs(diff["rotation_deg"]) < 0.2
+
+
+def test_a_camera_that_is_not_the_calibrated_one(tmp_path) -> None:
+    calib = lab_file(tmp_path)
+    text = calib.read_text()
+    for camera, expected in ((CameraConfig(yaw_deg=3.0), "corner is"),
+                             (CameraConfig(width=960, height=540), "gives 960x540 frames but")):
+        other = start(camera=camera)
+        try:
+            pose = tool_base(other)
+            code, out, err = run_cli(*args(other, calib), "--yes")
+            assert np.allclose(tool_base(other), pose, atol=1e-6)  # nothing moved
+        finally:
+            other.stop()
+        assert code == 1 and expected in err and len(err.splitlines()) == 1, err
+        assert "not the calibrated camera" in err or "not the camera that was calibrated" in err
+    assert calib.read_text() == text
+
+
+def test_confirmation(emu, tmp_path) -> None:
+    calib = lab_file(tmp_path)
+    pose = tool_base(emu)
+    code, out, err = run_cli(*args(emu, calib))  # stdin closed, no --yes
+    assert code == 2 and "stdin is closed; pass --yes" in err and "safe box" in out
+    code, out, err = run_cli(*args(emu, calib), ask=lambda prompt: "n")
+    assert code == 1 and "cancelled: the arm did not move" in err
+    assert np.allclose(tool_base(emu), pose, atol=1e-6)
+    prompts = []
+    code, out, err = run_cli(*args(emu, calib), "--check", ask=lambda prompt: prompts.append(prompt) or "yes")
+    assert prompts == ["Move the arm? [y/N] "] and "camera vs arm" in out
+
+    def interrupt(prompt: str) -> str:
+        raise KeyboardInterrupt
+
+    code, out, err = run_cli(*args(emu, calib), ask=interrupt)
+    assert code == 130 and "interrupted" in err
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--speed-cm-s", "20"], "calibration speed 20.0 cm/s must be in (0, 10]"),
+    (["--grid", "1x3"], "needs 2 to 7 columns and rows"),
+    (["--grid", "three"], "expected COLUMNSxROWS"),
+    (["--points", "0.2,0.0;0.3,0.1"], "gives 2 point(s)"),
+    (["--points", "0.2,0.0;0.3,0.1;0.9,0.0"], "point 3 at base (0.900, 0.000) m is outside the safe box"),
+    (["--box", "0.1,0.2,0.3"], "expected XMIN,XMAX,YMIN,YMAX"),
+    (["--marker-hsv", "1,2"], "HSV range"),
+    (["--frames", "0"], "frames per point must be at least 1"),
+    (["--tolerance-cm", "-1"], "--tolerance-cm -1.0 must be a positive number"),
+])
+def test_usage_errors_exit_2_without_moving(emu, tmp_path, extra, message) -> None:
+    calib = lab_file(tmp_path)
+    pose = tool_base(emu)
+    code, out, err = run_cli(*args(emu, calib), "--yes", *extra)
+    assert code == 2 and message in err and len(err.splitlines()) == 1, err
+    assert np.allclose(tool_base(emu), pose, atol=1e-6)
+
+
+def test_bad_calibration_files(emu, tmp_path) -> None:
+    code, _, err = run_cli(*args(emu, tmp_path / "missing.yaml"), "--yes")
+    assert code == 2 and "cannot read calibration file" in err
+    broken = tmp_path / "broken.yaml"
+    broken.write_text(lab_file(tmp_path).read_text().replace("version: 1", "version: 7"))
+    code, _, err = run_cli(*args(emu, broken), "--yes")
+    assert code == 2 and "'version'" in err
+
+
+def test_tool_outside_the_safe_box(emu, tmp_path) -> None:
+    calib = lab_file(tmp_path)
+    x, y, _ = tool_base(emu)
+    far = 0.3 if x < 0.3 else 0.15  # a box beside the tool, not around it
+    box = f"{far - 0.04},{far + 0.04},{-0.04},{0.04}"
+    points = f"{far - 0.03},-0.03;{far + 0.03},-0.03;{far},0.03"
+    code, out, err = run_cli(*args(emu, calib), "--yes", "--box", box, "--points", points)
+    assert code == 1 and "outside the safe box" in err and "move it over the table first" in err
+
+
+def test_the_file_is_never_half_written(emu, tmp_path, monkeypatch) -> None:
+    import os
+
+    calib = lab_file(tmp_path)
+    text = calib.read_text()
+
+    def crash(src, dst):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "replace", crash)
+    code, out, err = run_cli(*args(emu, calib), "--yes", "--grid", "2x2")
+    assert code == 1 and "No space left on device" in err
+    assert calib.read_text() == text
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["lab.yaml"]
+    monkeypatch.undo()
+    json_calib = tmp_path / "lab.json"
+    import json
+
+    json_calib.write_text(json.dumps(yaml.safe_load(text)))
+    assert run_cli(*args(emu, json_calib), "--yes", "--grid", "2x2")[0] == 0
+    data = json.loads(json_calib.read_text())
+    assert data["lab_notes"] == {"bench": 3, "camera": "overhead"} and data["arm_calibration"]["points_used"] == 4
+    assert math.isfinite(load_table_frame(json_calib).plane_z_m)
