@@ -17,7 +17,7 @@ from __future__ import annotations
 import argparse
 import sys
 from dataclasses import dataclass
-from typing import Any, Callable, TextIO
+from typing import Any, Callable, Optional, TextIO
 
 import numpy as np
 
@@ -264,9 +264,10 @@ def _stop(arm: Any) -> None:
         pass
 
 
-def main(args: argparse.Namespace, out: TextIO = sys.stdout, err: TextIO = sys.stderr,
+def main(args: argparse.Namespace, out: Optional[TextIO] = None, err: Optional[TextIO] = None,
          ask: Callable[[str], str] = input) -> int:
-    """Run and turn every expected failure into one line on ``err`` and an exit code."""
+    """Run and turn every expected failure into one line on ``err`` (default stderr) and an exit code."""
+    out, err = out or sys.stdout, err or sys.stderr
     from ..arm import ArmError
     from ..camera.errors import ArmCalibrationError, CameraError
 

@@ -237,3 +237,85 @@ def test_the_file_is_never_half_written(emu, tmp_path, monkeypatch) -> None:
     data = json.loads(json_calib.read_text())
     assert data["lab_notes"] == {"bench": 3, "camera": "overhead"} and data["arm_calibration"]["points_used"] == 4
     assert math.isfinite(load_table_frame(json_calib).plane_z_m)
+
+
+def _static_1_misses(emu, calib) -> dict[str, tuple[float, float]]:
+    """Run static_1 (setup A) with both controllers, the driver believing ``calib``; per controller the
+    final distance (cm) from the ball by the emulator's ground truth: its scene's ball against the true
+    tool position, read two ways (the scene's own, and the Kortex base-frame pose through the table
+    placement this test configured)."""
+    from neucf_hw.arm import open_arm
+    from neucf_hw.experiments.runner import run_trial
+    from neucf_hw.experiments.scenarios import load_builtin
+    from neucf_hw.experiments.world import EmulatorWorld
+    from neucf_hw.pb import neucf_scene_pb2 as pb
+
+    scenario = load_builtin("static_1")
+    world = EmulatorWorld(emu.url, f"127.0.0.1:{emu.scene_port}", camera_fps=15.0)
+    world.arm.close()
+    world.arm = open_arm(emu.url, calib=calib)  # the lab's file, not the emulator's own placement
+    misses = {}
+    try:
+        for controller in ("neucf", "polynomial"):
+            run_trial(world, scenario, scenario.setups[0], 1, controller)
+            state = world.scene.GetState(pb.Empty(), timeout=5.0)
+            (ball,) = state.beacons
+            scene_miss = math.hypot(state.end_effector_x_cm - ball.x_cm, state.end_effector_y_cm - ball.y_cm)
+            x, y = world.arm.pose()[:2]
+            tool_w = np.linalg.solve(MISPLACED[:, :2], np.array([x, y]) - MISPLACED[:, 2])
+            misses[controller] = (scene_miss, math.hypot(tool_w[0] - ball.x_cm, tool_w[1] - ball.y_cm))
+    finally:
+        world.close()
+    return misses
+
+
+def test_static_1_reaches_the_ball_by_ground_truth_only_after_calibration(tmp_path) -> None:
+    from neucf_hw.arm import TableFrame
+    from neucf_hw.camera.calibration import calibrate_from_corners, save_calibration
+    from neucf_hw.camera.sources import open_source
+
+    emu = start(camera=CameraConfig(width=960, height=540, fps=15.0))  # the experiments' camera size
+    try:
+        with open_source(camera_url(emu)) as src:  # the camera calibration from the virtual camera's corners
+            corners, size = src.table_corners_px, (src.width, src.height)
+        calib = tmp_path / "lab.yaml"
+        save_calibration(calibrate_from_corners(corners, TABLE, size, focal_px=700.0, camera_height_cm=100.0,
+                                                table_to_base=TableFrame()), calib)
+        before = _static_1_misses(emu, calib)
+        code, out, err = run_cli(*args(emu, calib), "--yes")
+        assert code == 0, err
+        diff = placement_difference(load_table_frame(calib).matrix, MISPLACED, TABLE)
+        after = _static_1_misses(emu, calib)
+    finally:
+        emu.stop()
+    print(f"\n960x540: placement off by {diff['max_mm']:.2f} mm, {diff['rotation_deg']:+.3f} deg; static_1 final "
+          f"distance from the ball by ground truth, before -> after: "
+          + ", ".join(f"{c} {before[c][0]:.2f} -> {after[c][0]:.2f} cm" for c in before))
+    assert diff["max_mm"] < 2.0 and abs(diff["rotation_deg"]) < 0.2
+    for controller in before:
+        assert before[controller][0] == pytest.approx(before[controller][1], abs=0.02)  # both ground truths agree
+        assert after[controller][0] == pytest.approx(after[controller][1], abs=0.02)
+        assert 2.5 < before[controller][0] < 4.5 and after[controller][0] < 0.5, (before, after)
+
+
+def test_the_lab_workflow_calibrate_then_calibrate_arm_then_check(tmp_path, capsys) -> None:
+    """README: neucf calibrate --auto, then calibrate-arm, then calibrate-arm --check (the real CLI)."""
+    from neucf_hw.cli.main import main
+
+    emu = start()
+    try:
+        calib = str(tmp_path / "lab.yaml")
+        camera = f"emulator://127.0.0.1:{emu.scene_port}"
+        arm = ["--arm", emu.url, "--camera", camera, "--calib", calib]
+        assert main(["calibrate", "--source", camera, "--auto", "--out", calib]) == 0
+        assert main(["calibrate-arm", *arm, "--yes"]) == 0
+        text = open(calib).read()
+        assert main(["calibrate-arm", *arm, "--check", "--yes"]) == 0
+        assert open(calib).read() == text
+    finally:
+        emu.stop()
+    out = capsys.readouterr().out
+    assert "has no table_to_base yet: starting from the nominal placement" in out
+    diff = placement_difference(load_table_frame(calib).matrix, MISPLACED, TABLE)
+    print(f"\nauto corners, 1920x1080: placement off by {diff['max_mm']:.2f} mm, {diff['rotation_deg']:+.3f} deg")
+    assert diff["max_mm"] < 2.0 and abs(diff["rotation_deg"]) < 0.2
