@@ -230,16 +230,20 @@ class MarkerSample:
 
 
 class MarkerSampler:
-    """Reads a few fresh frames and takes the median of the marker's table-plane point."""
+    """Reads a few fresh frames and takes the median of the marker's table-plane point.
+
+    A live camera (a device, a frame stream) may hold frames taken while the arm was still moving;
+    they are skipped: at least ``STALE_FRAMES``, and until two frames in a row took at least half a
+    frame period to arrive (a queued frame comes at once). The emulator's polled camera renders
+    each frame on request, so nothing is skipped there."""
 
     def __init__(self, source: FrameSource, calib: Calibration, config: MarkerConfig = MarkerConfig(),
-                 frames: int = FRAMES_PER_POINT, stale_frames: Optional[int] = None) -> None:
+                 frames: int = FRAMES_PER_POINT) -> None:
         if frames < 1:
             raise ValueError(f"frames per point must be at least 1, got {frames}")
         self.source, self.calib, self.frames = source, calib, frames
         self.detector = MarkerDetector(calib, config)
-        live = not (source.url.startswith("emulator://") and "mode=stream" not in source.url)
-        self.stale_frames = (STALE_FRAMES if live else 0) if stale_frames is None else stale_frames
+        self.live = not (source.url.startswith("emulator://") and "mode=stream" not in source.url)
 
     def image(self) -> np.ndarray:
         frame = self.source.read()
@@ -247,9 +251,21 @@ class MarkerSampler:
             raise SourceError(f"{self.source.url} gave no frame")
         return frame.image
 
-    def sample(self, predicted_cm: Optional[Sequence[float]] = None) -> MarkerSample:
-        for _ in range(self.stale_frames):
+    def skip_stale(self, limit_s: float = 3.0) -> int:
+        """Read and drop queued frames; returns how many."""
+        period = 1.0 / self.source.fps if self.source.fps and self.source.fps > 0 else 1.0 / 30.0
+        dropped = slow = 0
+        end = time.monotonic() + limit_s
+        while time.monotonic() < end and (dropped < STALE_FRAMES or slow < 2):
+            t0 = time.monotonic()
             self.image()
+            slow = slow + 1 if time.monotonic() - t0 >= 0.5 * period else 0
+            dropped += 1
+        return dropped
+
+    def sample(self, predicted_cm: Optional[Sequence[float]] = None) -> MarkerSample:
+        if self.live:
+            self.skip_stale()
         hits = []
         for _ in range(self.frames):
             found = self.detector.detect(self.image())

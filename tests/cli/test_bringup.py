@@ -128,3 +128,29 @@ def test_subcommand_arguments() -> None:
                                                                             "c.yaml", True, False)
     assert callable(args.func)
     assert parser.parse_args(["bringup", "--dry-run"]).dry_run
+
+
+def test_arm_camera_check_finds_a_misplaced_table(tmp_path) -> None:
+    """The checklist's calibrate-arm --check, on an emulator whose table is 3 cm / 4 deg from the file's."""
+    import shutil
+
+    from kortex_emulator.config import MarkerConfig
+    from neucf_hw.cli.bringup import Bringup, CheckFailed
+
+    from calib_arm_rig import MISPLACED, REPO
+
+    calib = tmp_path / "lab.yaml"
+    shutil.copy(REPO / "calib" / "example.yaml", calib)
+    emu = Emulator(loopback_config(lockstep=False, table_to_base=MISPLACED.tolist(),
+                                   marker=MarkerConfig(enabled=True))).start()
+    try:
+        b = Bringup(emu.url, f"emulator://127.0.0.1:{emu.scene_port}", str(calib))
+        b.check_url()
+        b.check_calibration()
+        b.check_session()
+        with pytest.raises(CheckFailed, match=r"camera vs arm at 3 points: errors \[.*run neucf calibrate-arm"):
+            b.check_arm_camera()
+        assert all(1.5 < e < 4.5 for e in b.data["errors_cm"]), b.data
+        b.close()
+    finally:
+        emu.stop()
