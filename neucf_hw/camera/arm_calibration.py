@@ -21,7 +21,7 @@ from typing import Any, Callable, Optional, Protocol, Sequence
 
 import numpy as np
 
-from ..arm import ArmDriver, ArmTimeoutError, MotionResult, TableFrame
+from ..arm import ArmCommandError, ArmDriver, ArmTimeoutError, MotionResult, TableFrame
 from .arm_fit import (ArmFit, Placement, camera_errors_cm, fit_arm_placement, placement_difference,
                       plane_scale_for, require_usable)
 from .calibration import Calibration
@@ -317,8 +317,12 @@ def measure_points(arm: Any, sampler: MarkerSampler, plan: Plan, clock: Clock, t
     for i, (x, y) in enumerate(plan.points_m):
         m = PointMeasurement(i, (float(x), float(y)))
         timeout = 10.0 + 3.0 * float(np.linalg.norm(np.array([x, y]) - last)) / speed_m_s
-        arm.move_to_pose((float(x), float(y), plan.box.z_m, *plan.tool_theta_deg), speed_m_s=speed_m_s, wait=False)
-        result = clock.wait_motion(arm, timeout)
+        try:
+            arm.move_to_pose((float(x), float(y), plan.box.z_m, *plan.tool_theta_deg), speed_m_s=speed_m_s,
+                             wait=False)
+            result = clock.wait_motion(arm, timeout)
+        except ArmCommandError as exc:  # refused, e.g. out of the arm's reach
+            result = MotionResult(False, "refused", exc.sub_code, str(exc))
         if not result.ok:
             m.problem = f"not reached ({result.abort_reason})"
         else:
@@ -334,9 +338,11 @@ def measure_points(arm: Any, sampler: MarkerSampler, plan: Plan, clock: Clock, t
 
 
 def _require_seen(points: list[PointMeasurement], sampler: MarkerSampler) -> None:
+    reached = sum(p.pose is not None for p in points)
+    if not reached:
+        raise ArmCalibrationError(f"the arm reached none of the {len(points)} points: {points[0].problem}")
     if not any(p.plane_cm is not None for p in points):
         hsv = sampler.detector.config.hsv
-        reached = sum(p.pose is not None for p in points)
         raise MarkerNotSeenError(
             f"the camera never saw the marker at any of the {reached} points reached: is the cap on the tool, lit, "
             f"and within the colour range {','.join(map(str, hsv.lower))}-{','.join(map(str, hsv.upper))} "

@@ -319,3 +319,46 @@ def test_the_lab_workflow_calibrate_then_calibrate_arm_then_check(tmp_path, caps
     diff = placement_difference(load_table_frame(calib).matrix, MISPLACED, TABLE)
     print(f"\nauto corners, 1920x1080: placement off by {diff['max_mm']:.2f} mm, {diff['rotation_deg']:+.3f} deg")
     assert diff["max_mm"] < 2.0 and abs(diff["rotation_deg"]) < 0.2
+
+
+def test_the_example_emulator_config_is_3_cm_and_4_degrees_off() -> None:
+    from kortex_emulator.config import EmulatorConfig
+
+    from calib_arm_rig import REPO
+
+    cfg = EmulatorConfig.from_file(REPO / "examples" / "emulator_misplaced_table.yaml")
+    assert cfg.marker.enabled and cfg.plane_z_m == 0.0
+    belief = load_table_frame(REPO / "calib" / "example.yaml").matrix
+    diff = placement_difference(np.array(cfg.table_to_base), belief, TABLE)
+    assert diff["centre_mm"] == pytest.approx(30.0, abs=1e-6) and diff["rotation_deg"] == pytest.approx(4.0)
+    assert np.allclose(cfg.table_to_base, MISPLACED, atol=1e-12)
+
+
+def test_the_command_line_with_stdin_closed(emu, tmp_path) -> None:
+    """The real entry point in its own process, stdin at end of file: one line, exit 2, nothing moved."""
+    import os
+    import subprocess
+    import sys
+
+    from calib_arm_rig import REPO
+
+    calib = lab_file(tmp_path)
+    pose = tool_base(emu)
+    proc = subprocess.run([sys.executable, "-m", "neucf_hw.cli.main", "calibrate-arm", *args(emu, calib)],
+                          stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=120,
+                          env=dict(os.environ, PYTHONPATH=str(REPO)))
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.splitlines() == ["neucf calibrate-arm: no answer: stdin is closed; pass --yes to move the "
+                                        "arm without asking"]
+    assert "Move the arm? [y/N]" in proc.stdout and "Traceback" not in proc.stderr
+    assert np.allclose(tool_base(emu), pose, atol=1e-6)
+
+
+def test_a_point_out_of_reach_is_dropped_and_reported(emu, tmp_path) -> None:
+    calib = lab_file(tmp_path)
+    code, out, err = run_cli(*args(emu, calib), "--yes", "--box", "0.1,0.7,-0.25,0.25",
+                             "--points", "0.2,-0.15;0.2,0.15;0.4,0.0;0.68,0.0")
+    assert code == 0, err
+    assert "dropped point 4: not reached" in out and "fit: 3 points" in out
+    diff = placement_difference(load_table_frame(calib).matrix, MISPLACED, TABLE)
+    assert diff["max_mm"] < 2.0 and abs(diff["rotation_deg"]) < 0.2
