@@ -24,8 +24,8 @@ import numpy as np
 from ..arm import ArmCommandError, ArmDriver, ArmTimeoutError, MotionResult, TableFrame
 from .arm_fit import (ArmFit, Placement, camera_errors_cm, fit_arm_placement, placement_difference,
                       plane_scale_for, require_usable)
-from .calibration import Calibration
-from .corners import find_table_corners
+from .calibration import CORNER_ORDER, Calibration, table_corners_cm
+from .corners import find_table_corners, refine_corners
 from .errors import ArmCalibrationError, CameraMismatchError, MarkerNotSeenError, SourceError, TableNotFoundError
 from .marker import DEFAULT_MARKER_HEIGHT_CM, MarkerConfig, MarkerDetector, camera_nadir_cm
 from .sources import FrameSource
@@ -201,24 +201,30 @@ def check_start(arm: ArmDriver, box: SafeBox) -> None:
 def verify_camera(calib: Calibration, image: np.ndarray, where: str,
                   tolerance_cm: float = CAMERA_TOLERANCE_CM) -> str:
     """Stop (CameraMismatchError) unless the frame comes from the camera ``calib`` describes: same
-    resolution, table corners where it puts them. Returns a sentence saying what was confirmed."""
+    resolution, and the table's edges where it puts them (looked for near the calibrated edges, so
+    the arm lying across the table does not hide them, then anywhere). Returns what was confirmed."""
     w, h = calib.resolution
     if image.shape[:2] != (h, w):
         raise CameraMismatchError(f"the camera gives {image.shape[1]}x{image.shape[0]} frames but {where} was "
                                   f"calibrated at {w}x{h}: not the calibrated camera (or another mode)")
+    expected = calib.table_to_pixel(table_corners_cm(calib.table_size_cm))
     try:
-        found = find_table_corners(image)
-    except TableNotFoundError as exc:
-        log.warning("could not find the table's corners to confirm the camera (%s); relying on the fit", exc)
-        return f"{w}x{h} frames; table corners not found in the frame, camera not confirmed ({exc})"
+        found = refine_corners(image, expected)
+    except TableNotFoundError:
+        try:
+            found = find_table_corners(image)
+        except TableNotFoundError as exc:
+            raise CameraMismatchError(f"no table edges where {where} puts them, nor anywhere in the frame ({exc}): "
+                                      f"not the camera that was calibrated, or it has moved (recalibrate with neucf "
+                                      f"calibrate, or pass --skip-camera-check if the table's edges are hard to see)"
+                                      ) from None
     scale = calib.px_per_cm()
-    off = [float(np.min(np.linalg.norm(found - c, axis=1))) / scale for c in calib.corners_px]
+    off = [float(np.min(np.linalg.norm(found - c, axis=1))) / scale for c in expected]
     worst = int(np.argmax(off))
     if off[worst] > tolerance_cm:
-        names = ("bottom-right", "bottom-left", "top-left", "top-right")
-        raise CameraMismatchError(f"the table's {names[worst]} corner is {off[worst]:.1f} cm from where {where} "
-                                  f"puts it: not the camera that was calibrated, or it has moved (recalibrate "
-                                  f"with neucf calibrate)")
+        raise CameraMismatchError(f"the table's {CORNER_ORDER[worst].replace('_', '-')} corner is {off[worst]:.1f} cm from where "
+                                  f"{where} puts it: not the camera that was calibrated, or it has moved "
+                                  f"(recalibrate with neucf calibrate)")
     return f"{w}x{h} frames, table corners within {max(off):.2f} cm of {where}"
 
 

@@ -134,13 +134,21 @@ def find_table_corners(image: np.ndarray, *, table_brighter: bool = True, quarte
         gray = image
     q = _coarse_quad(gray, table_brighter)
     if refine:
-        gf = cv2.GaussianBlur(gray, (0, 0), 1.2).astype(np.float32)
-        lines = []
-        for i in range(4):
-            p0, p1 = q[i], q[(i + 1) % 4]
-            pts = _edge_points(gf, p0.copy(), p1.copy(), half=12.0)
-            if len(pts) < 8:
-                raise TableNotFoundError(f"table edge {i} has too little contrast to refine")
-            lines.append(_fit_line(pts))
-        q = np.array([_intersect(lines[(i - 1) % 4], lines[i]) for i in range(4)])
+        q = refine_corners(gray, q)
     return order_corners(q, quarter_turns)
+
+
+def refine_corners(image: np.ndarray, approx: np.ndarray, half: float = 12.0) -> np.ndarray:
+    """Sub-pixel corners from approximate ones (4x2, in cyclic order, returned in the same order):
+    each edge is searched within ``half`` pixels of the line between its approximate corners
+    (TableNotFoundError when one shows too little contrast there)."""
+    gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
+    gf = cv2.GaussianBlur(gray, (0, 0), 1.2).astype(np.float32)
+    q = np.asarray(approx, float).reshape(4, 2)
+    lines = []
+    for i in range(4):
+        pts = _edge_points(gf, q[i].copy(), q[(i + 1) % 4].copy(), half=half)
+        if len(pts) < 8:
+            raise TableNotFoundError(f"table edge {i} has too little contrast to refine")
+        lines.append(_fit_line(pts))
+    return np.array([_intersect(lines[(i - 1) % 4], lines[i]) for i in range(4)])

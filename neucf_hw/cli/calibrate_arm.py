@@ -114,7 +114,9 @@ def open_devices(setup: Setup, args: argparse.Namespace, calib_path: str) -> str
         setup.sampler = MarkerSampler(setup.source, setup.calib, marker_config(args), frames=args.frames)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
-    note = verify_camera(setup.calib, setup.sampler.image(), calib_path)
+    image = setup.sampler.image()
+    note = ("not checked against the calibration (--skip-camera-check)" if args.skip_camera_check
+            else verify_camera(setup.calib, image, calib_path))
     try:
         setup.arm = open_arm(args.arm, calib=setup.table)
     except ValueError as exc:
@@ -320,6 +322,8 @@ def add_arguments(subparsers: Any) -> None:
     p.add_argument("--marker-height-cm", type=float, help="--check: the marker's height above the table, if the "
                                                           "file has no arm_calibration yet")
     p.add_argument("--tolerance-cm", type=float, default=CHECK_TOLERANCE_CM, help="--check: largest error that passes")
+    p.add_argument("--skip-camera-check", action="store_true",
+                   help="do not look for the table's edges where the file puts them (a table hard to see)")
     p.add_argument("--outlier-cm", type=float, default=OUTLIER_CM, help="drop a point this far from the others' fit")
     p.add_argument("--max-rms-cm", type=float, default=MAX_RMS_CM, help="refuse a fit with a larger rms residual")
     p.set_defaults(handler=_handler)

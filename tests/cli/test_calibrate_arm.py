@@ -166,8 +166,10 @@ def test_confirmation(emu, tmp_path) -> None:
     assert code == 1 and "cancelled: the arm did not move" in err
     assert np.allclose(tool_base(emu), pose, atol=1e-6)
     prompts = []
-    code, out, err = run_cli(*args(emu, calib), "--check", ask=lambda prompt: prompts.append(prompt) or "yes")
+    code, out, err = run_cli(*args(emu, calib), "--check", "--skip-camera-check",
+                             ask=lambda prompt: prompts.append(prompt) or "yes")
     assert prompts == ["Move the arm? [y/N] "] and "camera vs arm" in out
+    assert "camera: not checked against the calibration (--skip-camera-check)" in out
 
     def interrupt(prompt: str) -> str:
         raise KeyboardInterrupt
