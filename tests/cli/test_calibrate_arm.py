@@ -271,6 +271,7 @@ def _static_1_misses(emu, calib) -> dict[str, tuple[float, float]]:
     return misses
 
 
+@pytest.mark.slow
 def test_static_1_reaches_the_ball_by_ground_truth_only_after_calibration(tmp_path) -> None:
     from neucf_hw.arm import TableFrame
     from neucf_hw.camera.calibration import calibrate_from_corners, save_calibration
