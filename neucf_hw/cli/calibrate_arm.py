@@ -239,7 +239,10 @@ def run(args: argparse.Namespace, out: TextIO, ask: Callable[[str], str]) -> int
         check_start(setup.arm, plan.box)
         confirm(plan, args.yes, out, ask)
         line = _point_line(len(plan.points_m))
-        report = lambda m: print(line(m), file=out, flush=True)  # noqa: E731
+
+        def report(m: Any) -> None:
+            print(line(m), file=out, flush=True)
+
         try:
             if args.check:
                 outcome = run_check(setup.arm, setup.sampler, plan, setup.clock, setup.table, scale,
