@@ -36,7 +36,6 @@ DEFAULT_SPEED_CM_S = 5.0
 MAX_SPEED_CM_S = 10.0  # calibration motions are slow whatever is asked
 SETTLE_S = 0.4  # after the reach ends, before the frames are taken
 FRAMES_PER_POINT = 5
-STALE_FRAMES = 4  # frames a live camera may have queued from before the arm settled
 CAMERA_TOLERANCE_CM = 0.5  # the table's corners must be this close to where the calibration puts them
 CHECK_TOLERANCE_CM = 0.5
 GRID_INSET_CM = (8.0, 8.0, 11.0)  # from the side edges, the near (robot) edge and the far edge
@@ -236,12 +235,8 @@ class MarkerSample:
 
 
 class MarkerSampler:
-    """Reads a few fresh frames and takes the median of the marker's table-plane point.
-
-    A live camera (a device, a frame stream) may hold frames taken while the arm was still moving;
-    they are skipped: at least ``STALE_FRAMES``, and until two frames in a row took at least half a
-    frame period to arrive (a queued frame comes at once). The emulator's polled camera renders
-    each frame on request, so nothing is skipped there."""
+    """Reads a few fresh frames and takes the median of the marker's table-plane point. Frames a
+    live camera queued while the arm was still moving are dropped first (``discard_queued``)."""
 
     def __init__(self, source: FrameSource, calib: Calibration, config: MarkerConfig = MarkerConfig(),
                  frames: int = FRAMES_PER_POINT) -> None:
@@ -249,7 +244,6 @@ class MarkerSampler:
             raise ValueError(f"frames per point must be at least 1, got {frames}")
         self.source, self.calib, self.frames = source, calib, frames
         self.detector = MarkerDetector(calib, config)
-        self.live = not (source.url.startswith("emulator://") and "mode=stream" not in source.url)
 
     def image(self) -> np.ndarray:
         frame = self.source.read()
@@ -257,21 +251,8 @@ class MarkerSampler:
             raise SourceError(f"{self.source.url} gave no frame")
         return frame.image
 
-    def skip_stale(self, limit_s: float = 3.0) -> int:
-        """Read and drop queued frames; returns how many."""
-        period = 1.0 / self.source.fps if self.source.fps and self.source.fps > 0 else 1.0 / 30.0
-        dropped = slow = 0
-        end = time.monotonic() + limit_s
-        while time.monotonic() < end and (dropped < STALE_FRAMES or slow < 2):
-            t0 = time.monotonic()
-            self.image()
-            slow = slow + 1 if time.monotonic() - t0 >= 0.5 * period else 0
-            dropped += 1
-        return dropped
-
     def sample(self, predicted_cm: Optional[Sequence[float]] = None) -> MarkerSample:
-        if self.live:
-            self.skip_stale()
+        self.source.discard_queued()
         hits = []
         for _ in range(self.frames):
             found = self.detector.detect(self.image())

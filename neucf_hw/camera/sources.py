@@ -52,6 +52,10 @@ class FrameSource(abc.ABC):
     def close(self) -> None:
         pass
 
+    def discard_queued(self) -> None:
+        """Drop frames captured before now, so the next read shows the scene as it is (a live source
+        may hold several; file sources hold none)."""
+
     def __enter__(self) -> "FrameSource":
         return self
 
@@ -154,6 +158,20 @@ class V4L2Source(FrameSource):
         self._index += 1
         return f
 
+    def discard_queued(self, limit_s: float = 1.0) -> None:
+        """Grab (without decoding) the driver's queued frames: at least its buffer count, and until a
+        grab has to wait for the next frame."""
+        queued = max(int(self._cap.get(cv2.CAP_PROP_BUFFERSIZE) or 0), 4)
+        period = 1.0 / self.fps if self.fps > 0 else 1.0 / 30.0
+        end, grabbed = time.monotonic() + limit_s, 0
+        while time.monotonic() < end:
+            t0 = time.monotonic()
+            if not self._cap.grab():
+                raise SourceError(f"camera {self.device} returned no frame (unplugged?)")
+            grabbed += 1
+            if grabbed >= queued and time.monotonic() - t0 >= 0.5 * period:
+                return
+
     def close(self) -> None:
         self._cap.release()
 
@@ -236,6 +254,20 @@ class VideoFileSource(_Paced, FrameSource):
         k = self._index
         self._index += 1
         return Frame(img, self._stamp(k), k)
+
+    def discard_queued(self, limit_s: float = 1.0) -> None:
+        """Grab (without decoding) the driver's queued frames: at least its buffer count, and until a
+        grab has to wait for the next frame."""
+        queued = max(int(self._cap.get(cv2.CAP_PROP_BUFFERSIZE) or 0), 4)
+        period = 1.0 / self.fps if self.fps > 0 else 1.0 / 30.0
+        end, grabbed = time.monotonic() + limit_s, 0
+        while time.monotonic() < end:
+            t0 = time.monotonic()
+            if not self._cap.grab():
+                raise SourceError(f"camera {self.device} returned no frame (unplugged?)")
+            grabbed += 1
+            if grabbed >= queued and time.monotonic() - t0 >= 0.5 * period:
+                return
 
     def close(self) -> None:
         self._cap.release()
@@ -320,6 +352,13 @@ class EmulatorSource(FrameSource):
             raise SourceError(f"emulator frame request failed: {e.code().name} {e.details() or ''}".strip()) from None
         img = decode_camera_frame(msg.width, msg.height, msg.encoding, msg.data)
         return Frame(img, float(msg.time_s), int(msg.index))
+
+    def discard_queued(self) -> None:
+        """In stream mode, end the stream (its frames may have queued in transit); the next read
+        starts a new one. Polled frames are rendered on request, so there is nothing to drop."""
+        if self._stream is not None:
+            self._stream.cancel()
+            self._stream = None
 
     def close(self) -> None:
         if self._stream is not None:

@@ -70,30 +70,43 @@ def test_camera_check_refuses_a_frame_without_the_table() -> None:
         verify_camera(_calibration(), np.full((1080, 1920, 3), 90, np.uint8), "lab.yaml")
 
 
-class _Queued(FrameSource):
-    """``queued`` frames at once, then one frame per period (a live camera that was not read for a while)."""
+class _Live(FrameSource):
+    """A live camera: frames queue up while nobody reads; ``discard_queued`` drops them."""
 
-    def __init__(self, queued: int, fps: float = 50.0) -> None:
-        self.url, self.width, self.height, self.fps = "v4l2:///dev/video9", 1920, 1080, fps
-        self.queued, self.reads = queued, 0
-        self.image = _frame()
+    def __init__(self) -> None:
+        self.url, self.width, self.height, self.fps = "v4l2:///dev/video9", 1920, 1080, 30.0
+        self.image, self.reads, self.discards = _frame(), 0, 0
 
     def read(self) -> Frame:
         self.reads += 1
-        if self.reads > self.queued:
-            time.sleep(1.0 / self.fps)
         return Frame(self.image, 0.0, self.reads)
 
+    def discard_queued(self) -> None:
+        self.discards += 1
 
-def test_sampler_skips_the_frames_a_live_camera_queued() -> None:
-    cal = _calibration()
-    source = _Queued(queued=12)
-    sampler = MarkerSampler(source, cal, frames=3)
-    assert sampler.live
-    sample = sampler.sample()
-    assert source.reads == 12 + 2 + 3  # the queue, two frames that took a period, the three used
+
+def test_sampler_drops_queued_frames_then_takes_the_median() -> None:
+    source = _Live()
+    sample = MarkerSampler(source, _calibration(), frames=3).sample()
+    assert source.discards == 1 and source.reads == 3
     assert sample.seen == 3 and sample.plane_cm is not None
-    assert not MarkerSampler(type("S", (), {"url": "emulator://127.0.0.1:1?encoding=raw"})(), cal).live
+    with pytest.raises(ValueError, match="at least 1"):
+        MarkerSampler(source, _calibration(), frames=0)
+
+
+def test_the_emulator_stream_starts_afresh_after_discard_queued() -> None:
+    """Frames streamed while nobody read may wait in transit; after discard_queued the next one is new."""
+    from kortex_emulator.config import CameraConfig
+    from kortex_emulator.emulator import Emulator, loopback_config
+    from neucf_hw.camera.sources import open_source
+
+    with Emulator(loopback_config(lockstep=False, camera=CameraConfig(width=320, height=180, fps=30.0))) as emu:
+        with open_source(f"emulator://127.0.0.1:{emu.scene_port}?mode=stream&encoding=raw") as src:
+            src.read()
+            time.sleep(1.0)  # 30 frames are produced meanwhile; some queue in transit
+            src.discard_queued()
+            now = emu.core.arm.time
+            assert src.read().t >= now - 1.0 / 30.0 - 1e-6
 
 
 def test_marker_parallax_for_the_check() -> None:

@@ -86,6 +86,9 @@ class TamperedSource:
             return None
         return Frame(self.fault(frame.image.copy(), tool_base(self.emu)), frame.t, frame.index)
 
+    def discard_queued(self) -> None:
+        self.source.discard_queued()
+
     def close(self) -> None:
         self.source.close()
 
