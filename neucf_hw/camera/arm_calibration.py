@@ -431,16 +431,18 @@ def outcome_block(outcome: CalibrationOutcome, arm_url: str, camera_url: str,
 
 # -- check -------------------------------------------------------------------------------------
 
-def check_plane_scale(calib: Calibration, block: Any, marker_height_cm: Optional[float] = None) -> tuple[float, str]:
+def check_plane_scale(calib: Calibration, block: Any, marker_height_cm: Optional[float] = None,
+                      given_by: str = "given") -> tuple[float, str]:
     """The marker's parallax factor for ``run_check`` and where it comes from: an explicit marker
-    height, else the file's last calibrate-arm, else the default height (needs the camera height)."""
+    height (``given_by`` says whose), else the file's last calibrate-arm, else the default height
+    (needs the camera height)."""
     height = None if calib.camera_center_cm is None else float(calib.camera_center_cm[2])
     stored = block.get("marker") if isinstance(block, dict) and isinstance(block.get("marker"), dict) else {}
     if marker_height_cm is not None:
         if height is None:
             raise ValueError("--marker-height-cm needs a camera calibration that knows the camera's height "
                              "(neucf calibrate --focal-px or --camera-height-cm)")
-        return plane_scale_for(marker_height_cm, height), f"marker {marker_height_cm:g} cm above the table (given)"
+        return plane_scale_for(marker_height_cm, height), f"marker {marker_height_cm:g} cm above the table ({given_by})"
     if isinstance(stored.get("height_cm"), (int, float)) and height is not None:
         h = float(stored["height_cm"])
         return plane_scale_for(h, height), f"marker {h:.1f} cm above the table (last calibrate-arm)"

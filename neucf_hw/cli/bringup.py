@@ -444,7 +444,7 @@ class Bringup:
             raise CheckFailed("no camera calibration in the --calib file")
         block = read_data_file(self.calib_path, "calibration file").get("arm_calibration") if self.calib_path else None
         height = self.emulator.config.marker.offset_m * 100.0 if self.emulator is not None and block is None else None
-        scale, source = check_plane_scale(self.camera_calib, block, height)
+        scale, source = check_plane_scale(self.camera_calib, block, height, given_by="the dry run's emulator")
         table = self.arm.table
         plan = Plan(check_points(table), table_box(table), ARM_CAMERA_SPEED_CM_S, table.tool_theta_deg)
         try:
