@@ -21,6 +21,24 @@ class CameraConfig:
 
 
 @dataclass
+class MarkerConfig:
+    """The calibration marker: a coloured cap on the back of the tool, on the tool axis (what
+    ``neucf calibrate-arm`` looks for). Off by default, as a real arm comes without one."""
+    enabled: bool = False
+    bgr: tuple[int, int, int] = (200, 60, 210)  # magenta (OpenCV hue ~152)
+    diameter_cm: float = 4.0
+    offset_m: float = 0.15  # along the tool axis, behind (above) the tool point
+
+    def validate(self, source: str) -> None:
+        if len(self.bgr) != 3 or not all(isinstance(v, int) and 0 <= v <= 255 for v in self.bgr):
+            raise ValueError(f"{source}: marker.bgr {self.bgr!r} must be three integers 0-255 (blue, green, red)")
+        if not 0.5 <= self.diameter_cm <= 20.0:
+            raise ValueError(f"{source}: marker.diameter_cm {self.diameter_cm} must be in [0.5, 20]")
+        if not 0.0 <= self.offset_m <= 0.5:
+            raise ValueError(f"{source}: marker.offset_m {self.offset_m} must be in [0, 0.5] m")
+
+
+@dataclass
 class EmulatorConfig:
     host: str = "127.0.0.1"
     port: int = 10000
@@ -31,6 +49,7 @@ class EmulatorConfig:
     credentials: dict[str, str] = field(default_factory=lambda: {"admin": "admin"})
     physics_dt: float = 0.001
     camera: CameraConfig = field(default_factory=CameraConfig)
+    marker: MarkerConfig = field(default_factory=MarkerConfig)
     # W (cm) -> base (m) placement of the table: the same block as a calibration file's
     # table_to_base (matrix 2x3, plane_z_m, ...), or a bare 2x3 matrix with plane_z_m beside it;
     # None: the default placement (neucf_hw.geometry)
@@ -59,6 +78,8 @@ class EmulatorConfig:
             if bad:
                 raise ValueError(f"{source}: unknown camera setting(s) {sorted(bad)}; known: {sorted(cam_known)}")
             data["camera"] = CameraConfig(**cam)
+        if "marker" in data:
+            data["marker"] = _marker_from_dict(data["marker"] or {}, source)
         cfg = cls(**data)
         cfg.validate(source)
         return cfg
@@ -88,6 +109,20 @@ class EmulatorConfig:
         elif self.plane_z_m is not None:
             raise ValueError(f"{source}: give plane_z_m inside the table_to_base block, not beside it")
         return TableFrame.from_mapping(block, where=f"{source}: table_to_base")
+        self.marker.validate(source)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
+
+
+def _marker_from_dict(data: Any, source: str) -> MarkerConfig:
+    if not isinstance(data, dict):
+        raise ValueError(f"{source}: marker must be a mapping (enabled, bgr, diameter_cm, offset_m)")
+    known = {f.name for f in fields(MarkerConfig)}
+    bad = set(data) - known
+    if bad:
+        raise ValueError(f"{source}: unknown marker setting(s) {sorted(bad)}; known: {sorted(known)}")
+    data = dict(data)
+    if "bgr" in data:
+        data["bgr"] = tuple(data["bgr"]) if isinstance(data["bgr"], (list, tuple)) else data["bgr"]
+    return MarkerConfig(**data)

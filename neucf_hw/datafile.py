@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import os
+import stat
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -12,10 +13,15 @@ def write_atomic(path: str | Path, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file in the same folder and a rename: a reader
     sees the old file or the new one, never half of one."""
     path = Path(path)
+    mode = stat.S_IMODE(path.stat().st_mode) if path.exists() else None
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
         with os.fdopen(fd, "w", newline="") as f:
             f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        if mode is not None:  # a replaced file keeps its permissions
+            os.chmod(tmp, mode)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -47,3 +53,32 @@ def _one_line(exc: Exception) -> str:
     if problem and mark is not None:
         return f"{problem} at line {mark.line + 1}, column {mark.column + 1}"
     return " ".join(str(exc).split())
+
+
+def update_data_file(path: str | Path, updates: dict[str, Any], what: str,
+                     error: type[Exception] = ValueError) -> None:
+    """Set the top-level keys ``updates`` in the YAML / JSON mapping file ``path``, keeping its other
+    keys (in their order) and, for YAML, the comment lines at its top. The new text goes to a temporary
+    file beside it that then replaces it (os.replace), so the file is whole at every instant, old or new."""
+    path = Path(path)
+    data = read_data_file(path, what, error)
+    if not isinstance(data, dict):
+        raise error(f"{what} {path} does not hold a mapping at the top level")
+    data.update(updates)
+    if path.suffix.lower() == ".json":
+        text = json.dumps(data, indent=2) + "\n"
+    else:
+        import yaml
+
+        head = "".join(line for line in _leading_comments(path.read_text()))
+        text = head + yaml.safe_dump(data, sort_keys=False, default_flow_style=None)
+    write_atomic(path, text)
+
+
+def _leading_comments(text: str) -> list[str]:
+    out = []
+    for line in text.splitlines(keepends=True):
+        if not line.startswith("#"):
+            break
+        out.append(line if line.endswith("\n") else line + "\n")
+    return out

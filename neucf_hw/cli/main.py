@@ -134,6 +134,9 @@ def build_parser() -> argparse.ArgumentParser:
     bringup_arguments(sub)
     view_arguments(sub)
     scene_arguments(sub)
+    from .calibrate_arm import add_arguments as calibrate_arm_arguments
+
+    calibrate_arm_arguments(sub)
     emu = sub.add_parser("emulator", help="run the Gen3-lite emulator (same as kortex-emulator)", add_help=False)
     emu.add_argument("rest", nargs=argparse.REMAINDER)
     for sp in sub.choices.values():  # --log-level also after the sub-command
