@@ -34,6 +34,9 @@ class EmulatorConfig:
     table_to_base: Optional[list[list[float]]] = None
     plane_z_m: Optional[float] = None
     seed: int = 0
+    #: Gripper position at start: 0 open .. 1 closed (closed: the virtual camera then shows no
+    #: finger outside the gripper body).
+    gripper_position: float = 1.0
 
     @classmethod
     def from_file(cls, path: str | Path) -> "EmulatorConfig":
@@ -71,6 +74,8 @@ class EmulatorConfig:
                 raise ValueError(f"{source}: {name} {value} is not a port number")
         if not self.credentials:
             raise ValueError(f"{source}: credentials must name at least one user")
+        if not 0.0 <= self.gripper_position <= 1.0:
+            raise ValueError(f"{source}: gripper_position {self.gripper_position} must be in [0, 1] (0 open, 1 closed)")
         if self.table_to_base is not None:
             rows = self.table_to_base
             if len(rows) != 2 or any(len(r) != 3 for r in rows):

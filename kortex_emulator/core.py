@@ -8,8 +8,10 @@ each physics batch, so notification frames never go out while the lock is held.
 Control rule with several sessions (documented in the README): any session may read; in
 single-level servoing the last motion command wins, whichever session sends it, and the motion
 it replaces ends with ACTION_ABORT; Stop and ApplyEmergencyStop are honoured from any session;
-in low-level servoing only the session that switched to it may send BaseCyclic commands
-(others get SESSION_NOT_IN_CONTROL) and high-level motion commands answer WRONG_SERVOING_MODE.
+in low-level servoing only the session that switched to it, or a UDP session of the same user
+from the same host (the 1 kHz channel Kinova's examples pair with their TCP session), may send
+BaseCyclic commands (others get SESSION_NOT_IN_CONTROL) and high-level motion commands answer
+WRONG_SERVOING_MODE.
 """
 from __future__ import annotations
 
@@ -18,7 +20,9 @@ import logging
 import threading
 import time
 from dataclasses import dataclass
-from typing import Optional
+from typing import Callable, Optional
+
+import numpy as np
 
 from neucf_hw.kortex.errors import KortexError
 from neucf_hw.kortex.ids import uid
@@ -26,6 +30,7 @@ from neucf_hw.pb import Base_pb2, Common_pb2, Errors_pb2
 
 from .clock import PhysicsClock
 from .config import EmulatorConfig
+from .device_runs import DeviceRuns
 from .notifications import Notifier
 from .sessions import Session, SessionRegistry
 
@@ -77,6 +82,20 @@ class EmulatorCore:
         self._last_arm_state: Optional[int] = None
         self.started_wall = time.monotonic()
         self.arm.add_listener(self._on_motion_event)
+        from .robot.gripper import GripperSim
+
+        self.gripper = GripperSim(config.gripper_position)
+        self.device_runs = DeviceRuns(self._on_motion_event)
+        #: Base action kinds served outside base_service (gripper, delay, sequence): kind ->
+        #: fn(session, action, handle) returning the run or motion id.
+        self.action_executors: dict[str, Callable] = {}
+        #: Called with every motion / run event after it is published (e.g. a playing sequence).
+        self.motion_watchers: list[Callable] = []
+        #: Called with "stop" or "estop" when the arm is stopped by Stop / ApplyEmergencyStop.
+        self.stop_hooks: list[Callable[[str], None]] = [self._stop_devices]
+        #: ExecuteAction's own path (set by base_service): fn(session, action) -> motion/run id or None.
+        self.execute_action: Optional[Callable] = None
+        self.clock.on_advance(self._tick_devices)
         self.clock.on_advance(self.publish_pending)
 
     # ------------------------------------------------------------------ life
@@ -102,6 +121,14 @@ class EmulatorCore:
             raise KortexError("the arm is in fault (emergency stop): call ClearFaults first",
                               Errors_pb2.ERROR_DEVICE, Errors_pb2.ROBOT_IN_FAULT)
 
+    def in_low_level_control(self, session: Session) -> bool:
+        """May ``session`` send BaseCyclic commands (see the module docstring)?"""
+        if self.low_level_owner == session.id:
+            return True
+        owner = self.sessions.get(self.low_level_owner) if self.low_level_owner is not None else None
+        return (owner is not None and session.conn.kind == "udp" and session.username == owner.username
+                and session.conn.peer[0] == owner.conn.peer[0])
+
     def start_motion(self, session: Session, start, handle: Optional[Base_pb2.ActionHandle] = None) -> int:
         """Run ``start()`` (an ArmSim call returning a motion id) under the lock, record its owner."""
         self.check_can_move(session)
@@ -112,6 +139,29 @@ class EmulatorCore:
                 self._actions[motion_id] = _ActiveAction(handle, session.id)
         self.publish_pending()
         return motion_id
+
+    def start_run(self, session: Session, device: str, poll, handle: Optional[Base_pb2.ActionHandle] = None,
+                  on_abort=lambda: None) -> int:
+        """Start a device run (gripper, delay) that reports like a motion; see device_runs."""
+        run_id = self.device_runs.start(device, poll, on_abort)
+        if handle is not None:
+            self._actions[run_id] = _ActiveAction(handle, session.id)
+        self.publish_pending()
+        return run_id
+
+    def _tick_devices(self) -> None:
+        self.gripper.advance_to(self.arm.time)
+        self.device_runs.poll()
+
+    def _stop_devices(self, why: str) -> None:
+        self.gripper.stop(now=self.arm.time)
+        sub = "ROBOT_IN_EMERGENCY_STOP" if why == "estop" else "CONTROL_MANUAL_STOP"
+        self.device_runs.abort(sub_code=sub)
+
+    def run_stop_hooks(self, why: str) -> None:
+        for hook in list(self.stop_hooks):
+            hook(why)
+        self.publish_pending()
 
     def _connection_timeout(self, session: Session) -> None:
         self._release(session, "went silent")
@@ -143,29 +193,38 @@ class EmulatorCore:
             events, self._events = self._events, []
         for event in events:
             action = self._actions.get(event.motion_id)
-            if action is None:
-                continue
-            kind = event.kind
-            note = Base_pb2.ActionNotification()
-            note.handle.CopyFrom(action.handle)
-            note.timestamp.sec, note.timestamp.usec = self.timestamp()
-            if kind == "start":
-                note.action_event = Base_pb2.ACTION_START
-            elif kind == "end":
-                note.action_event = Base_pb2.ACTION_END
-                self._actions.pop(event.motion_id, None)
-            elif kind == "abort":
-                note.action_event = Base_pb2.ACTION_ABORT
-                sub = event.abort_sub_code or "CONTROL_MANUAL_STOP"
+            if action is not None:
+                self._publish_action(action, event)
+            for watcher in list(self.motion_watchers):
                 try:
-                    note.abort_details = Errors_pb2.SubErrorCodes.Value(sub)
-                except ValueError:
-                    note.abort_details = Errors_pb2.METHOD_FAILED
-                self._actions.pop(event.motion_id, None)
-            else:
-                continue
-            self.notifier.publish(ACTION_TOPIC, note)
+                    watcher(event)
+                except Exception:
+                    log.exception("motion watcher failed on %s", event)
         self._publish_arm_state()
+
+    def _publish_action(self, action: _ActiveAction, event) -> None:
+        note = Base_pb2.ActionNotification()
+        note.handle.CopyFrom(action.handle)
+        note.timestamp.sec, note.timestamp.usec = self.timestamp()
+        if event.kind == "start":
+            note.action_event = Base_pb2.ACTION_START
+        elif event.kind == "end":
+            note.action_event = Base_pb2.ACTION_END
+            self._actions.pop(event.motion_id, None)
+        elif event.kind == "abort":
+            note.action_event = Base_pb2.ACTION_ABORT
+            sub = event.abort_sub_code or "CONTROL_MANUAL_STOP"
+            try:
+                note.abort_details = Errors_pb2.SubErrorCodes.Value(sub)
+            except ValueError:
+                note.abort_details = Errors_pb2.METHOD_FAILED
+            info = getattr(event, "info", None)
+            if info:
+                note.trajectory_info.add(trajectory_info_type=Base_pb2.TrajectoryInfoType.Value(info))
+            self._actions.pop(event.motion_id, None)
+        else:
+            return
+        self.notifier.publish(ACTION_TOPIC, note)
 
     def arm_state(self) -> int:
         if self.arm.in_fault:
@@ -227,7 +286,25 @@ class EmulatorCore:
             with self.lock:
                 return self.end_effector_cm()
 
-        return SceneModel((52.0, 47.0), camera, options, ee, table.to_table(0.0, 0.0), fps=cam.fps)
+        def gripper():
+            with self.lock:
+                return self.gripper_in_table()
+
+        return SceneModel((52.0, 47.0), camera, options, ee, table.to_table(0.0, 0.0), fps=cam.fps, gripper=gripper)
+
+    def gripper_in_table(self) -> tuple[float, float]:
+        """(finger pad gap cm, direction in W of the tool y axis, along which the fingers open, deg)."""
+        import math
+
+        from .robot.gripper import finger_gap_cm
+
+        pose = self.arm.tool_pose()
+        q = np.radians(self.arm.joint_positions_deg())
+        y_axis = self.arm.kin.tool_se3(q).rotation[:, 1]
+        x0, y0 = self.table.to_table(float(pose[0]), float(pose[1]))
+        x1, y1 = self.table.to_table(float(pose[0] + 0.01 * y_axis[0]), float(pose[1] + 0.01 * y_axis[1]))
+        axis_deg = math.degrees(math.atan2(y1 - y0, x1 - x0))
+        return finger_gap_cm(self.gripper.state(self.arm.time).position), axis_deg
 
     def timestamp(self) -> tuple[int, int]:
         t = self.arm.time

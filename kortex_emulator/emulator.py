@@ -14,7 +14,7 @@ from neucf_hw.kortex.server import KortexServer, ServiceTable
 from .config import EmulatorConfig
 from .core import EmulatorCore
 from .dispatcher import EmulatorDispatcher
-from .services import base_service, config_service, cyclic_service, session_service
+from .services import base_service, config_service, cyclic_service, gripper, session_service
 
 log = logging.getLogger(__name__)
 
@@ -25,7 +25,7 @@ class Emulator:
         self.config.validate()
         self.core = EmulatorCore(self.config)
         table = ServiceTable()
-        for module in (session_service, base_service, cyclic_service, config_service):
+        for module in (session_service, base_service, cyclic_service, config_service, gripper):
             module.register(table, self.core)
         self.table = table
         self.server = KortexServer(EmulatorDispatcher(table, self.core), self.config.host, self.config.port,

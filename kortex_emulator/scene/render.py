@@ -140,6 +140,10 @@ class Scene:
     end_effector_cm: tuple[float, float] | None = None  # draws the arm silhouette when set
     arm_base_cm: tuple[float, float] = (26.0, -14.0)
     arm_width_cm: float = 6.0
+    #: Distance between the gripper's finger pads (cm); draws the fingers when set (with the arm).
+    gripper_gap_cm: float | None = None
+    gripper_axis_deg: float = 0.0  # direction in W along which the fingers open (0 = +x)
+    finger_pad_cm: tuple[float, float] = (1.0, 2.0)  # pad size along and across that direction
 
 
 @dataclass
@@ -333,6 +337,20 @@ class Renderer:
         col = self.options.arm_bgr
         cv2.line(img, tuple(map(int, p[0])), tuple(map(int, p[1])), col, width, cv2.LINE_AA, shift=4)
         cv2.circle(img, tuple(map(int, p[1])), int(round(0.6 * width * 16)), col, -1, cv2.LINE_AA, shift=4)
+        if scene.gripper_gap_cm is not None:
+            self._fingers(img, scene)
+
+    def _fingers(self, img: np.ndarray, scene: Scene) -> None:
+        """Two finger pads (rectangles on the table plane), gap_cm apart along the gripper axis."""
+        a = math.radians(scene.gripper_axis_deg)
+        axis, across = np.array([math.cos(a), math.sin(a)]), np.array([-math.sin(a), math.cos(a)])
+        along_cm, across_cm = scene.finger_pad_cm
+        centre = np.asarray(scene.end_effector_cm, float)
+        for side in (-1.0, 1.0):
+            c = centre + side * (scene.gripper_gap_cm / 2.0 + along_cm / 2.0) * axis
+            corners = [c + sx * along_cm / 2.0 * axis + sy * across_cm / 2.0 * across
+                       for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+            cv2.fillPoly(img, [_poly(_apply_h(self.H, np.array(corners)))], self.options.arm_bgr, cv2.LINE_AA, shift=8)
 
     def render(self, scene: Scene = Scene()) -> Rendered:
         if tuple(map(float, scene.table_size_cm)) != self.table_size_cm:

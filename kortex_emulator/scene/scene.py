@@ -29,12 +29,14 @@ class SceneError(ValueError):
 class SceneModel:
     def __init__(self, table_size_cm: tuple[float, float], camera: CameraModel,
                  options: RenderOptions, end_effector_cm: Callable[[], Optional[tuple[float, float]]],
-                 arm_base_cm: tuple[float, float], fps: float = 30.0) -> None:
+                 arm_base_cm: tuple[float, float], fps: float = 30.0,
+                 gripper: Callable[[], Optional[tuple[float, float]]] = lambda: None) -> None:
         self.table_size_cm = table_size_cm
         self.camera = camera
         self.fps = fps
         self._renderer = Renderer(camera, table_size_cm, options)
         self._end_effector_cm = end_effector_cm
+        self._gripper = gripper  # () -> (finger gap cm, opening axis deg in W) or None
         self.arm_base_cm = arm_base_cm
         self._beacons: dict[int, SceneBeacon] = {}
         self._ids = itertools.count(1)
@@ -89,8 +91,10 @@ class SceneModel:
     # ------------------------------------------------------------- camera
     def render(self) -> np.ndarray:
         ee = self._end_effector_cm()
+        gap, axis = self._gripper() or (None, 0.0)
         scene = RenderScene(beacons=tuple(Ball(b.kind, b.x_cm, b.y_cm) for b in self.beacons()),
-                            table_size_cm=self.table_size_cm, end_effector_cm=ee, arm_base_cm=self.arm_base_cm)
+                            table_size_cm=self.table_size_cm, end_effector_cm=ee, arm_base_cm=self.arm_base_cm,
+                            gripper_gap_cm=gap, gripper_axis_deg=axis)
         image = self._renderer.render(scene).image
         self.frame_index += 1
         return image

@@ -33,9 +33,6 @@ DEFAULT_ACTIONS = {
     3: ("Zero", (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)),
 }
 ACTION_PERMISSION = 7
-UNSUPPORTED_ACTIONS = "send_wrench_command toggle_admittance_mode snapshot switch_control_mapping navigate_joints " \
-    "navigate_mappings change_twist change_joint_speeds change_wrench send_gripper_command send_gpio_command " \
-    "play_pre_computed_trajectory execute_sequence".split()
 
 
 def wrap360(deg: np.ndarray) -> np.ndarray:
@@ -127,49 +124,38 @@ class BaseService:
     def execute_action(self, conn, msg):
         self._execute(conn, msg.parse(Base_pb2.Action))
 
-    def _execute(self, conn: Connection, action: Base_pb2.Action) -> None:
-        session = self.core.sessions.require(conn)
+    def _execute(self, conn: Connection, action: Base_pb2.Action):
+        return self.run_action(self.core.sessions.require(conn), action)
+
+    def run_action(self, session, action: Base_pb2.Action):
+        """Start ``action`` for ``session``; returns its motion / run id (None for instant actions)."""
         kind = action.WhichOneof("action_parameters")
         handle = Base_pb2.ActionHandle()
         handle.CopyFrom(action.handle)
         if kind is None:
             raise invalid("the action has no parameters (set one of reach_pose, reach_joint_angles, ...)",
                           Errors_pb2.CONTROL_NO_ACTION)
-        if kind in UNSUPPORTED_ACTIONS:
-            raise KortexError(f"action type {kind} is not supported by the emulator", Errors_pb2.ERROR_DEVICE,
-                              Errors_pb2.UNSUPPORTED_ACTION)
-        if kind == "reach_joint_angles":
-            start = self._joint_motion(action.reach_joint_angles)
-        elif kind == "reach_pose":
-            start = self._pose_motion(action.reach_pose)
-        elif kind == "execute_waypoint_list":
-            start = self._waypoint_motion(action.execute_waypoint_list)
-        elif kind == "send_twist_command":
-            start = self._twist_motion(action.send_twist_command)
-        elif kind == "send_joint_speeds":
-            start = self._joint_speed_motion(action.send_joint_speeds)
-        elif kind == "stop_action":
-            with self.core.lock:
-                self.arm.stop()
-            return
+        executor = self.core.action_executors.get(kind)
+        if executor is not None:  # gripper, delay, sequence: served by their own modules
+            return executor(session, action, handle)
+        builders = {"reach_joint_angles": self._joint_motion, "reach_pose": self._pose_motion,
+                    "execute_waypoint_list": self._waypoint_motion, "send_twist_command": self._twist_motion,
+                    "send_joint_speeds": self._joint_speed_motion}
+        if kind in builders:
+            return self.core.start_motion(session, builders[kind](getattr(action, kind)), handle)
+        if kind == "execute_action":  # a stored action, by its handle
+            return self.run_action(session, self._stored_action(action.execute_action.identifier))
+        if kind == "stop_action":
+            self.stop(None, None)
         elif kind == "apply_emergency_stop":
             self._estop()
-            return
         elif kind == "clear_faults":
             with self.core.lock:
                 self.arm.clear_faults()
-            return
-        elif kind == "delay":
-            start = self._delay(action.delay.duration)
-        else:  # execute_action and anything newer
+        else:  # wrench, admittance, snapshot, mappings, change_*, GPIO, pre-computed trajectories
             raise KortexError(f"action type {kind} is not supported by the emulator", Errors_pb2.ERROR_DEVICE,
                               Errors_pb2.UNSUPPORTED_ACTION)
-        self.core.start_motion(session, start, handle)
-
-    def _delay(self, seconds: int) -> Callable[[], int]:
-        if not hasattr(self.arm, "delay"):
-            raise KortexError("delay actions are not supported", Errors_pb2.ERROR_DEVICE, Errors_pb2.UNSUPPORTED_ACTION)
-        return lambda: self.arm.delay(float(seconds))
+        return None
 
     # ------------------------------------------------------ motion builders
     def _joint_motion(self, cja: Base_pb2.ConstrainedJointAngles) -> Callable[[], int]:
@@ -310,7 +296,7 @@ class BaseService:
     def stop(self, conn, msg):
         with self.core.lock:
             self.arm.stop()
-        self.core.publish_pending()
+        self.core.run_stop_hooks("stop")
 
     def stop_action(self, conn, msg):
         return self.stop(conn, msg)
@@ -318,7 +304,7 @@ class BaseService:
     def _estop(self) -> None:
         with self.core.lock:
             self.arm.estop()
-        self.core.publish_pending()
+        self.core.run_stop_hooks("estop")
 
     def estop(self, conn, msg):
         self._estop()
@@ -396,6 +382,8 @@ class BaseService:
         pc.degree_of_freedom = 6
         _set_enum(pc, "base_type", "BASE_TYPE_L31_FIXED")
         _set_enum(pc, "end_effector_type", "END_EFFECTOR_TYPE_L31_GRIPPER_2F")
+        _set_enum(pc, "interface_module_type", "INTERFACE_MODULE_TYPE_L31")  # the gripper's interconnect
+        _set_enum(pc, "vision_module_type", "VISION_MODULE_TYPE_NOT_INSTALLED")
         _set_enum(pc, "arm_laterality", "ARM_LATERALITY_NOT_APPLICABLE")
         _set_enum(pc, "wrist_type", "WRIST_TYPE_NOT_APPLICABLE")
         return pc
@@ -467,6 +455,7 @@ def _trajectory_error_type(sub_name: str) -> int:
 
 def register(table: ServiceTable, core: EmulatorCore) -> None:
     s = BaseService(core)
+    core.execute_action = s.run_action
     routes = {
         "ReadAllActions": s.read_all_actions,
         "ReadAction": s.read_action,

@@ -15,8 +15,14 @@ from neucf_hw.pb import Common_pb2, ControlConfig_pb2, DeviceConfig_pb2, DeviceM
 
 from ..core import EmulatorCore
 
-# Device ids as a client routes to them (frame_info bits 23-16): base 1, actuators 2-7.
-DEVICES = [(Common_pb2.BASE, 1)] + [(Common_pb2.SMALL_ACTUATOR, 2 + i) for i in range(6)]
+# Device ids as a client routes to them (frame_info bits 23-16): base 1, actuators 2-7, and the
+# interconnect (the Gen3-lite's interface module, INTERFACE_MODULE_TYPE_L31, which carries the
+# gripper) 8 (inferred: a Gen3 numbers its interconnect after the last actuator).
+INTERCONNECT_ID = 8
+DEVICES = ([(Common_pb2.BASE, 1)] + [(Common_pb2.SMALL_ACTUATOR, 2 + i) for i in range(6)]
+           + [(Common_pb2.INTERCONNECT, INTERCONNECT_ID)])
+MODEL_NUMBERS = {Common_pb2.BASE: "EMU-L31-BASE", Common_pb2.SMALL_ACTUATOR: "EMU-L31-ACT",
+                 Common_pb2.INTERCONNECT: "EMU-L31-IFM"}
 
 
 class ConfigService:
@@ -87,8 +93,8 @@ class ConfigService:
         return DeviceConfig_pb2.BootloaderVersion(bootloader_version=(1 << 24) | (2 << 16))
 
     def model_number(self, conn, msg):
-        device = self._device(msg)
-        return DeviceConfig_pb2.ModelNumber(model_number="EMU-L31-BASE" if device <= 1 else "EMU-L31-ACT")
+        kind = dict((i, k) for k, i in DEVICES).get(self._device(msg), Common_pb2.BASE)
+        return DeviceConfig_pb2.ModelNumber(model_number=MODEL_NUMBERS[kind])
 
     def part_number(self, conn, msg):
         device = self._device(msg)

@@ -1,9 +1,10 @@
 """BaseCyclic: RefreshFeedback, Refresh, RefreshCommand, over TCP or UDP.
 
-Feedback is assembled from the robot state at the moment of the call. Commands are accepted
-only in LOW_LEVEL_SERVOING and only from the session that switched to it; actuator positions
-are degrees ([0, 360) as reported, any equivalent accepted) and go to ``ArmSim.low_level_command``,
-which rate-limits them so the safety limits hold whatever the client sends.
+Feedback is assembled from the robot state at the moment of the call, the gripper in its
+interconnect part. Commands are accepted only in LOW_LEVEL_SERVOING and only from the session
+that switched to it (or its UDP partner, see core); actuator positions are degrees ([0, 360) as reported, any equivalent
+accepted) and go to ``ArmSim.low_level_command``, which rate-limits them so the safety limits hold
+whatever the client sends; ``interconnect.gripper_command`` drives the gripper (services.gripper).
 """
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ from neucf_hw.pb import Base_pb2, BaseCyclic_pb2, Common_pb2, Errors_pb2
 
 from ..core import EmulatorCore
 from .base_service import signed180, wrap360
+from .gripper import apply_low_level, fill_interconnect, low_level_command
 
 
 class CyclicService:
@@ -58,6 +60,7 @@ class CyclicService:
             a.position, a.velocity, a.torque = float(q[i]), float(qd[i]), float(tau[i])
             a.current_motor = float(abs(tau[i]) * 0.1)
             a.voltage, a.temperature_motor, a.temperature_core = 24.0, 35.0, 40.0
+        fill_interconnect(fb.interconnect, self.core.gripper.state(self.arm.time), fb.frame_id)
         return fb
 
     def _command(self, conn, cmd: BaseCyclic_pb2.Command) -> None:
@@ -66,7 +69,7 @@ class CyclicService:
         if core.servoing_mode != Base_pb2.LOW_LEVEL_SERVOING:
             raise KortexError("BaseCyclic commands need LOW_LEVEL_SERVOING (Base.SetServoingMode)",
                               Errors_pb2.ERROR_DEVICE, Errors_pb2.WRONG_SERVOING_MODE)
-        if core.low_level_owner != session.id:
+        if not core.in_low_level_control(session):
             raise KortexError("another session holds low-level servoing", Errors_pb2.ERROR_DEVICE,
                               Errors_pb2.SESSION_NOT_IN_CONTROL)
         if len(cmd.actuators) != 6:
@@ -76,8 +79,11 @@ class CyclicService:
         if not all(math.isfinite(v) for v in q):
             raise KortexError("an actuator position is not a finite number", Errors_pb2.ERROR_DEVICE,
                               Errors_pb2.INVALID_PARAM)
+        gripper = low_level_command(cmd.interconnect)  # validated before anything moves
         with core.robot() as arm:
             arm.low_level_command(signed180(q))
+        if gripper is not None:
+            apply_low_level(core, gripper)
 
     def refresh(self, conn, msg):
         cmd = msg.parse(BaseCyclic_pb2.Command)

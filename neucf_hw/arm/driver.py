@@ -34,6 +34,7 @@ class FeedbackSample:
     position_cm: tuple[float, float]  # tool in W
     velocity_cm_s: tuple[float, float]  # tool velocity in W
     arm_state: int
+    gripper_position: Optional[float] = None  # 0 open .. 1 closed; None: no gripper reported
 
     @property
     def speed_cm_s(self) -> float:

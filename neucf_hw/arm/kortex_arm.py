@@ -18,6 +18,7 @@ from ..kortex.transport import TcpTransport, UdpTransport
 from ..pb import Base_pb2, BaseCyclic_pb2, Common_pb2, ControlConfig_pb2, Errors_pb2, ProductConfiguration_pb2
 from .driver import ArmDriver, ArmInfo, ArmLimits, FeedbackSample, MotionResult, MAX_SPEED_CM_S
 from .errors import ArmCommandError, ArmConnectionError, ArmTimeoutError, ArmMotionAborted, translate
+from .gripper import Gripper, gripper_position_from_feedback
 from .table import TableFrame
 from .url import ArmUrl
 
@@ -58,6 +59,7 @@ class KortexArm(ArmDriver):
         self._watchdog_stop = threading.Event()
         self._watchdog = threading.Thread(target=self._watch, name="arm-watchdog", daemon=True)
         self._position_cache: tuple[float, tuple[float, float]] = (0.0, (math.nan, math.nan))
+        self.gripper = Gripper(self._call)  # arm.gripper(0.5), arm.gripper.open(), .close(), .state()
         if connect:
             self._connect()
         self._watchdog.start()
@@ -251,7 +253,8 @@ class KortexArm(ArmDriver):
         return FeedbackSample(
             t=now, frame_id=fb.frame_id, tool_pose=pose, tool_twist=twist,
             joints_deg=tuple(a.position for a in fb.actuators), joint_speeds_deg_s=tuple(a.velocity for a in fb.actuators),
-            position_cm=pos, velocity_cm_s=self.table.velocity_to_table(twist[0], twist[1]), arm_state=b.active_state)
+            position_cm=pos, velocity_cm_s=self.table.velocity_to_table(twist[0], twist[1]), arm_state=b.active_state,
+            gripper_position=gripper_position_from_feedback(fb))
 
     def iter_feedback(self, rate_hz: float = 100.0, duration_s: Optional[float] = None) -> Iterator[FeedbackSample]:
         if not 0 < rate_hz <= 1000:

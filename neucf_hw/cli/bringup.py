@@ -6,7 +6,8 @@
 One line per check (PASS / FAIL / SKIP and the reason); the exit code is 1 when a check failed.
 Checks run in order; one whose prerequisite did not pass is skipped and names what it needs.
 Motions are small and slow: Home, a 4 cm square at 3 cm/s around the table centre (approached at
-10 cm/s), and a 5 cm/s velocity stream that is stopped. Motions in the table frame need the lab's
+10 cm/s), a 5 cm/s velocity stream that is stopped, and the gripper through its whole stroke and back
+(keep the fingers clear). Motions in the table frame need the lab's
 calibration (``--calib`` with a ``table_to_base`` block); without it, on a real arm, they are skipped.
 """
 from __future__ import annotations
@@ -35,6 +36,7 @@ CORNER_TOL_CM = 0.2
 CAMERA_SECONDS = 1.5
 MIN_RATE_FRACTION = 0.8  # frames per second, of the source's nominal rate
 DRY_RUN_BEACON = ("target", 27.0, 35.0)
+GRIPPER_TIMEOUT_S = 10.0
 
 
 class CheckFailed(Exception):
@@ -94,6 +96,7 @@ class Bringup:
             _Check("home", "Home", self.check_home, motion_needs),
             _Check("square", "square", self.check_square, ("home",), skip_reason=self._table_missing),
             _Check("stop", "stop", self.check_stop, ("home",), skip_reason=self._table_missing),
+            _Check("gripper", "gripper", self.check_gripper, ("arm_state", "servoing")),
             _Check("camera", "camera frames", self.check_camera,
                    skip_reason=lambda: None if self.camera_url else "no --camera given"),
             _Check("beacons", "beacons", self.check_beacons, ("camera", "calibration")),
@@ -380,6 +383,23 @@ class Bringup:
                               f"(bound {STOP_BOUND_S:g} s to < {REST_CM_S:g} cm/s)")
         return (f"streamed {STOP_TEST_SPEED_CM_S:g} cm/s (reached {reached:.2f}), stop() brought it below "
                 f"{REST_CM_S:g} cm/s in {stopped_after:.2f} s over {travel * 10:.1f} mm")
+
+    def check_gripper(self) -> str:
+        """The fingers go to the far end of the stroke and back, each within 1 % of the target."""
+        g = self.arm.gripper
+        start = g.state().position
+        far = 0.0 if start >= 0.5 else 1.0
+        there = g(far, timeout_s=GRIPPER_TIMEOUT_S)
+        back = g(start, timeout_s=GRIPPER_TIMEOUT_S)
+        self.data = {"start": start, "far": far, "far_reached": there.position, "back": back.position,
+                     "seconds": [there.seconds, back.seconds]}
+        for result, target in ((there, far), (back, start)):
+            if not result.reached:
+                raise CheckFailed(f"the gripper stopped at {result.position:.3f} on its way to {target:.2f}: is "
+                                  f"something between the fingers or in their way?")
+        name = "open" if far == 0.0 else "closed"
+        return (f"{name} ({there.position:.3f}) in {there.seconds:.2f} s and back to {back.position:.3f} in "
+                f"{back.seconds:.2f} s")
 
     def check_camera(self) -> str:
         from ..camera.sources import open_source

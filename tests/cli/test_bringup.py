@@ -13,7 +13,7 @@ from kortex_emulator.emulator import Emulator, loopback_config
 from neucf_hw.cli.bringup import add_arguments, run_bringup
 
 ALL_CHECKS = ["url", "calibration", "tcp", "session", "udp", "product", "arm_state", "servoing", "limits", "home",
-              "square", "stop", "camera", "beacons"]
+              "square", "stop", "gripper", "camera", "beacons"]
 
 
 def closed_port() -> int:
@@ -47,6 +47,8 @@ def test_dry_run_passes_everything() -> None:
     assert max(results["square"]["data"]["corner_errors_cm"]) < 0.2
     assert results["square"]["data"]["peak_speed_cm_s"] <= 3.3
     assert results["stop"]["data"]["stop_s"] < 1.0
+    gripper = results["gripper"]["data"]
+    assert abs(gripper["far_reached"] - gripper["far"]) <= 0.01 and abs(gripper["back"] - gripper["start"]) <= 0.01
     assert results["camera"]["data"]["size"] == [1920, 1080]
     assert [b["kind"] for b in results["beacons"]["data"]["beacons"]] == ["TARGET"]
     x, y = results["beacons"]["data"]["beacons"][0]["table_cm"]

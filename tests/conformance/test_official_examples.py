@@ -7,14 +7,17 @@ KORTEX_EXAMPLES is Kinova's ``api_python/examples`` folder (default: ``kortex_ex
 ``api_python/examples`` beside KORTEX_API_PATH).
 
 Each test starts a fresh emulator in this process, in real time on free loopback ports; the
-examples hard-code TCP 10000, which ``kortex_bootstrap.py`` redirects. The motion examples take as
-long as their motions (about 80 s in all).
+examples hard-code TCP 10000 and UDP 10001, which ``kortex_bootstrap.py`` redirects. The motion and
+gripper examples take as long as their motions on the arm (about 3 minutes in all). 107 reads keys
+from a terminal: it runs under a pseudo-terminal that types them.
 """
 from __future__ import annotations
 
 import json
 import logging
 import os
+import pty
+import select
 import subprocess
 import sys
 import time
@@ -170,6 +173,7 @@ class Example:
     expect: tuple[str, ...]  # lines the example prints only when each step worked
     motion: bool = False  # uses the action-wait idiom: ACTION_ABORT would also "succeed"
     final: Optional[Callable[[Emulator], None]] = field(default=None, compare=False)
+    connects: bool = True  # False: the example only builds messages (no session to close)
 
     @property
     def id(self) -> str:
@@ -179,9 +183,12 @@ class Example:
 EXAMPLES = [
     Example("000-Getting_Started/01-api_creation.py", 30, ("Session created", "device_type: BASE",
                                                           "active_state: ARMSTATE_SERVOING_READY")),
+    Example("000-Getting_Started/02-protobuf_object_manipulation.py", 30,
+            ("Sequence ID with index : 10", "Sequence ID with object iterator : 20"), connects=False),
     Example("000-Getting_Started/03-api_mechanism.py", 30, ("Action name: Home", "Action type: REACH_JOINT_ANGLES")),
     Example("000-Getting_Started/04-error_management.py", 30, ("Caught expected error",)),
-    Example("100-Overview/01-devices_routing.py", 30, ("-- BASE: id = 1 --", "SMALL_ACTUATOR", "macAddress: ")),
+    Example("100-Overview/01-devices_routing.py", 30, ("-- BASE: id = 1 --", "SMALL_ACTUATOR", "macAddress: ",
+                                                       "-- INTERCONNECT: id = 8 --")),
     Example("111-kinematics/01-compute-kinematics.py", 30, ("Pose calculated", "Computing Inverse Kinematics")),
     Example("102-Movement_high_level/01-move_angular_and_cartesian.py", 60,
             ("Safe position reached", "Cartesian movement completed", "Angular movement completed"), True,
@@ -193,13 +200,21 @@ EXAMPLES = [
     Example("110-Waypoints/01-send_angular_wapoint_trajectory.py", 120,
             ("Safe position reached", "Angular movement completed"), True,
             _at_joints([42.0, 334.0, 79.0, 241.0, 305.0, 56.0])),
+    Example("106-Gripper_command/01-gripper_command.py", 120,
+            ("Going to position 0.90", "Current position is : 0.0", "Current speed is : 0.0"), False,
+            lambda emu: _gripper_at(emu, 1.0)),
     Example("110-Waypoints/02-send_cartesian_waypoint_trajectory.py", 90,
             ("Safe position reached", "Cartesian trajectory with no optimization completed",
              "Cartesian trajectory with optimization completed"), True, _at_position([0.350, 0.050, 0.300])),
 ]
 
 
-@pytest.mark.parametrize("example", [pytest.param(e, id=e.id, marks=[pytest.mark.slow] if e.motion else [])
+def _gripper_at(emu: Emulator, position: float) -> None:
+    state = emu.core.gripper.state(emu.core.arm.time)
+    assert not state.moving and abs(state.position - position) <= 0.01, state
+
+
+@pytest.mark.parametrize("example", [pytest.param(e, id=e.id, marks=[pytest.mark.slow] if e.timeout_s > 30 else [])
                                      for e in EXAMPLES])
 def test_official_example(official: Official, emulator: Emulator, caplog, example: Example) -> None:
     script = official.examples / example.path
@@ -214,13 +229,102 @@ def test_official_example(official: Official, emulator: Emulator, caplog, exampl
     if example.motion:
         assert "ACTION_ABORT" not in result.stdout, f"a motion was aborted{report}"
         assert "ACTION_END" in result.stdout, report
-    # the client's keep-alive thread prints this when no response came for session_inactivity_timeout
-    assert "Connection timeout detected" not in result.stderr, report
-    # every example ends with CloseSession; the emulator must have received and honoured it
-    assert any("closed: closed by the client" in r.getMessage() for r in caplog.records), report
-    assert emulator.core.sessions.sessions() == []
+    _check_clean_exit(result, emulator, caplog, report, example.connects)
     if example.final is not None:
         example.final(emulator)
+
+
+def _check_clean_exit(result, emulator: Emulator, caplog, report: str, connects: bool = True) -> None:
+    # the client's keep-alive thread prints this when no response came for session_inactivity_timeout
+    assert "Connection timeout detected" not in result.stderr, report
+    if connects:  # every connecting example ends with CloseSession; the emulator must have honoured it
+        assert any("closed: closed by the client" in r.getMessage() for r in caplog.records), report
+    assert emulator.core.sessions.sessions() == []
+
+
+class Terminal:
+    """An official-client script under a pseudo-terminal: read what it prints, type keys into it."""
+
+    def __init__(self, official: Official, args: list[str]) -> None:
+        master, slave = pty.openpty()
+        self.master, self.out = master, b""
+        self.proc = subprocess.Popen([official.python, *args], env=official.env(), stdin=slave, stdout=slave,
+                                     stderr=subprocess.PIPE, close_fds=True)
+        os.close(slave)
+
+    def _read(self, wait_s: float) -> None:
+        ready, _, _ = select.select([self.master], [], [], wait_s)
+        if ready:
+            try:
+                self.out += os.read(self.master, 65536)
+            except OSError:  # the script has exited and closed the terminal
+                time.sleep(wait_s)
+
+    def expect(self, text: str, count: int = 1, timeout_s: float = 30.0) -> None:
+        """Wait until ``text`` has been printed ``count`` times in all."""
+        deadline = time.monotonic() + timeout_s
+        while self.out.decode(errors="replace").count(text) < count:
+            if time.monotonic() > deadline or self.proc.poll() is not None:
+                self.kill()
+                pytest.fail(f"never printed {text!r} ({count}x)\n--- terminal\n{self.text}\n--- stderr\n"
+                            f"{self.proc.stderr.read().decode(errors='replace')}")
+            self._read(0.05)
+
+    def type(self, keys: bytes) -> None:
+        os.write(self.master, keys)
+
+    def finish(self, timeout_s: float = 30.0) -> subprocess.CompletedProcess:
+        deadline = time.monotonic() + timeout_s
+        while self.proc.poll() is None and time.monotonic() < deadline:
+            self._read(0.05)
+        if self.proc.poll() is None:
+            self.kill()
+            pytest.fail(f"did not exit\n--- terminal\n{self.text}")
+        self._read(0.05)
+        err = self.proc.stderr.read().decode(errors="replace")
+        os.close(self.master)
+        return subprocess.CompletedProcess(self.proc.args, self.proc.returncode, self.text, err)
+
+    def kill(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait(5)
+
+    @property
+    def text(self) -> str:
+        return self.out.decode(errors="replace")
+
+
+@pytest.mark.slow
+def test_official_gripper_low_level_example_under_a_terminal(official: Official, emulator: Emulator, caplog) -> None:
+    """107: keys '3' then '0' send the gripper to 40 % then 10 % through BaseCyclic over UDP; ESC quits."""
+    script = official.examples / "107-Gripper_low_level_command/01-gripper_low_level_command.py"
+    if not script.is_file():
+        pytest.skip(f"{script} is not in KORTEX_EXAMPLES")
+    term = Terminal(official, [str(BOOTSTRAP), f"{emulator.port},{emulator.udp_port}", str(script), "--ip",
+                               "127.0.0.1"])
+    try:
+        term.expect("Press keys '0' to '9'")
+        for key, percent, n in ((b"3", 40.0, 1), (b"0", 10.0, 2)):
+            term.type(key)
+            term.expect(f"Going to position {int(percent)}")
+            term.expect("Target reached", count=n)
+            _gripper_at_percent(emulator, percent)
+        term.type(b"\x1b")
+        result = term.finish()
+    finally:
+        term.kill()
+    report = f"\n--- terminal\n{result.stdout[-4000:]}\n--- stderr\n{result.stderr[-4000:]}"
+    assert result.returncode == 0, report
+    assert "Error in refresh" not in result.stdout, report
+    _check_clean_exit(result, emulator, caplog, report)
+    assert emulator.core.servoing_mode == 2, "Cleanup() should have restored SINGLE_LEVEL_SERVOING"
+
+
+def _gripper_at_percent(emu: Emulator, percent: float) -> None:
+    # the example stops its proportional loop within 1.5 % of the target
+    position = 100.0 * emu.core.gripper.state(emu.core.arm.time).position
+    assert abs(position - percent) <= 1.6, f"gripper at {position:.2f} %, expected {percent} %"
 
 
 def test_official_client_session(official: Official, emulator: Emulator, caplog) -> None:

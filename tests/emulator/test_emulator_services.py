@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import math
 import socket
-import threading
 import time
 
 import numpy as np
@@ -15,58 +14,12 @@ import pytest
 
 from kortex_emulator.emulator import Emulator, loopback_config
 from neucf_hw.kortex.errors import KortexServerError, KortexSessionError
-from neucf_hw.kortex.ids import BASE, uid
-from neucf_hw.kortex.router import Router
-from neucf_hw.kortex.session import SessionManager
-from neucf_hw.kortex.transport import TcpTransport, UdpTransport
+from neucf_hw.kortex.ids import BASE
 from neucf_hw.pb import Base_pb2, BaseCyclic_pb2, Common_pb2, ControlConfig_pb2, Errors_pb2
 
+from emu_client import Client, run_until_idle
+
 HOME_DEG = np.array([0.0, 343.96, 75.00, 0.0, 300.01, 0.0])
-
-
-class Client:
-    """Router + session + action-notification recorder."""
-
-    def __init__(self, emu: Emulator, user: str = "admin", password: str = "admin",
-                 connection_timeout_ms: int = 2000, udp: bool = False) -> None:
-        transport = UdpTransport("127.0.0.1", emu.udp_port) if udp else TcpTransport("127.0.0.1", emu.port)
-        self.router = Router(transport)
-        self.session = SessionManager(self.router)
-        self.session.create(user, password, 60000, connection_timeout_ms)
-        self.events: list[Base_pb2.ActionNotification] = []
-        self._cv = threading.Condition()
-
-    def call(self, name, request=None, response=None, timeout=5.0):
-        return self.router.call(uid(name), request, response, timeout=timeout)
-
-    def subscribe_actions(self) -> None:
-        handle = self.call("Base.OnNotificationActionTopic", Common_pb2.NotificationOptions(),
-                           Common_pb2.NotificationHandle)
-
-        def on(payload: bytes) -> None:
-            note = Base_pb2.ActionNotification()
-            note.ParseFromString(payload)
-            with self._cv:
-                self.events.append(note)
-                self._cv.notify_all()
-
-        self.router.subscribe(BASE, handle.identifier, on)
-
-    def wait_event(self, kinds, timeout=5.0) -> Base_pb2.ActionNotification:
-        deadline = time.monotonic() + timeout
-        with self._cv:
-            while True:
-                for note in self.events:
-                    if note.action_event in kinds:
-                        self.events.remove(note)
-                        return note
-                left = deadline - time.monotonic()
-                assert left > 0, f"no action event {kinds} (got {[e.action_event for e in self.events]})"
-                self._cv.wait(left)
-
-    def close(self) -> None:
-        self.session.close()
-        self.router.close()
 
 
 @pytest.fixture
@@ -80,24 +33,6 @@ def client(emu):
     c = Client(emu)
     yield c
     c.close()
-
-
-def run_until_idle(emu: Emulator, max_s: float = 30.0, sample=None) -> float:
-    """Advance the lockstep clock until the arm is idle; returns the peak tool speed (m/s)."""
-    peak = 0.0
-    t = 0.0
-    while t < max_s:
-        emu.core.clock.advance(0.02)
-        t += 0.02
-        speed = float(np.linalg.norm(emu.core.arm.tool_twist()[:3]))
-        peak = max(peak, speed)
-        if sample:
-            sample(speed)
-        if not emu.core.arm.busy:
-            break
-    emu.core.publish_pending()
-    emu.core.notifier.flush()
-    return peak
 
 
 def joint_angles(client: Client) -> np.ndarray:

@@ -37,13 +37,15 @@ OUR_FILES = [
     "ProductConfiguration",
     "DeviceManager",
     "DeviceConfig",
+    "GripperCyclicMessage",
+    "InterconnectCyclicMessage",
 ]
 # Files for which no desc_*.txt listing exists in ../shared (checked by hand-written facts below).
 NO_LISTING = {"DeviceConfig"}
 # Enums we deliberately define only in part (proto3 enums are open, so other values still parse).
 PARTIAL_ENUMS = {"Kinova.Api.Common.CountryCodeIdentifier"}
-# Imports we deliberately leave out (BaseCyclic's interconnect fields are reserved instead).
-OMITTED_DEPS = {"BaseCyclic": {"InterconnectCyclicMessage.proto"}}
+# Imports we deliberately leave out (none today).
+OMITTED_DEPS: dict[str, set[str]] = {}
 
 
 def _shared_dir() -> Path | None:
@@ -94,7 +96,8 @@ class RefFile:
 _HEADER = re.compile(r"^// file (\S+) package (\S+) deps \[(.*)\] public \[(.*)\]$")
 _ENUM = re.compile(r"^enum (\w+) \{ (.*) \}$")
 _MESSAGE = re.compile(r"^message (\w+) \{$")
-_FIELD = re.compile(r"^\s+(repeated )?(\S+) (\w+) = (\d+);(?: \[oneof (\w+)\])?$")
+# oneof members are marked "[oneof name]" or, in some listings, "// oneof name"
+_FIELD = re.compile(r"^\s+(repeated )?(\S+) (\w+) = (\d+);(?: \[oneof (\w+)\]|\s+// oneof (\w+))?$")
 
 
 def parse_listing(path: Path) -> RefFile:
@@ -120,7 +123,7 @@ def parse_listing(path: Path) -> RefFile:
                 continue
             m = _FIELD.match(line)
             assert m, f"{path.name}: unparsed field line {line!r}"
-            current[m.group(3)] = RefField(m.group(2), int(m.group(4)), bool(m.group(1)), m.group(5))
+            current[m.group(3)] = RefField(m.group(2), int(m.group(4)), bool(m.group(1)), m.group(5) or m.group(6))
             continue
         if m := _ENUM.match(line):
             values = []
@@ -238,9 +241,17 @@ REQUIRED = {
              "CartesianWaypoint", "AngularWaypoint", "WaypointValidationReport", "TrajectoryErrorReport",
              "TrajectoryErrorElement", "OperatingModeInformation", "FullUserProfile", "ActionType",
              "ActionEvent", "ServoingMode", "LimitationType", "JointTrajectoryConstraintType",
-             "TrajectoryErrorType", "TrajectoryErrorIdentifier", "TrajectoryInfoType"],
+             "TrajectoryErrorType", "TrajectoryErrorIdentifier", "TrajectoryInfoType", "GripperCommand",
+             "GripperRequest", "Gripper", "Finger", "GripperMode", "UserProfile", "UserProfileList", "UserList",
+             "UserNotification", "Sequence", "SequenceTask", "SequenceHandle", "SequenceList",
+             "SequenceInfoNotification", "EventIdSequenceInfoNotification", "ProtectionZone",
+             "ProtectionZoneHandle", "ProtectionZoneList", "ZoneShape", "ShapeType", "Point", "RotationMatrix",
+             "ProtectionZoneNotification", "ProtectionZoneEvent", "ConfigurationChangeNotification",
+             "ConfigurationNotificationEvent"],
     "BaseCyclic": ["Command", "Feedback", "ActuatorCommand", "ActuatorFeedback", "BaseFeedback",
                    "ActuatorCustomData", "CustomData"],
+    "GripperCyclicMessage": ["MessageId", "MotorCommand", "Command", "MotorFeedback", "Feedback", "CustomData"],
+    "InterconnectCyclicMessage": ["MessageId", "Command", "Feedback", "CustomData"],
     "ControlConfig": ["KinematicLimits", "KinematicLimitsList", "ControlModeInformation", "ControlMode",
                       "TwistLinearSoftLimit", "TwistAngularSoftLimit", "JointSpeedSoftLimits",
                       "JointAccelerationSoftLimits", "ControlConfigurationNotification",
@@ -295,7 +306,13 @@ SERVICES = {"Session": 1, "Base": 2, "BaseCyclic": 3, "DeviceConfig": 9, "Contro
 # The RPCs the emulator serves / the driver and the official examples call.
 RPCS = {
     "Session": ["CreateSession", "CloseSession", "KeepAlive", "GetConnections"],
-    "Base": ["CreateUserProfile", "ReadAction", "ReadAllActions", "ExecuteActionFromReference",
+    "Base": ["CreateUserProfile", "UpdateUserProfile", "ReadUserProfile", "DeleteUserProfile",
+             "ReadAllUserProfiles", "ReadAllUsers", "CreateSequence", "UpdateSequence", "ReadSequence",
+             "DeleteSequence", "ReadAllSequences", "PlaySequence", "PlayAdvancedSequence", "StopSequence",
+             "PauseSequence", "ResumeSequence", "CreateProtectionZone", "UpdateProtectionZone",
+             "ReadProtectionZone", "DeleteProtectionZone", "ReadAllProtectionZones",
+             "OnNotificationConfigurationChangeTopic", "OnNotificationSequenceInfoTopic",
+             "OnNotificationProtectionZoneTopic", "OnNotificationUserTopic", "ReadAction", "ReadAllActions", "ExecuteActionFromReference",
              "ExecuteAction", "StopAction", "Unsubscribe", "OnNotificationActionTopic",
              "OnNotificationRobotEventTopic", "PlayCartesianTrajectory", "Stop",
              "GetMeasuredCartesianPose", "SendTwistCommand", "PlayJointTrajectory",
@@ -459,6 +476,28 @@ SAMPLES = [
                                                          "toolPoseX": 0.25, "commandedToolPoseThetaZ": 90.0},
                                 "actuators": [{"position": 10.0, "velocity": -1.0, "faultBankA": 4}] * 6}),
     ("BaseCyclic", "Command", {"frameId": 9, "actuators": [{"commandId": 9, "position": 1.0, "flags": 1}] * 6}),
+    ("BaseCyclic", "Command", {"frameId": 3, "interconnect": {"commandId": {"identifier": 4}, "gripperCommand": {
+        "commandId": {"identifier": 5}, "motorCmd": [{"position": 40.0, "velocity": 20.0, "force": 100.0}]}}}),
+    ("BaseCyclic", "Feedback", {"frameId": 7, "interconnect": {"feedbackId": {"identifier": 1}, "voltage": 24.0,
+                                                            "gripperFeedback": {"motor": [
+                                                                {"motorId": 1, "position": 12.5, "velocity": 3.0,
+                                                                 "currentMotor": 0.2}]}}}),
+    ("Base", "ProtectionZone", {"handle": {"identifier": 3, "permission": 7}, "name": "z", "isEnabled": True,
+                                "shape": {"shapeType": "RECTANGULAR_PRISM", "origin": {"x": 0.75, "z": 0.4},
+                                          "orientation": {"row1": {"column1": 1.0}, "row2": {"column2": 1.0},
+                                                          "row3": {"column3": 1.0}},
+                                          "dimensions": [0.05, 0.3, 0.4], "envelopeThickness": 0.01},
+                                "envelopeLimitations": [{"type": "VELOCITY_LIMITATION", "translation": 0.1}]}),
+    ("Base", "Sequence", {"handle": {"identifier": 1}, "name": "s", "tasks": [
+        {"groupIdentifier": 1, "action": {"name": "d", "delay": {"duration": 2}}},
+        {"action": {"sendGripperCommand": {"mode": "GRIPPER_POSITION", "gripper": {"finger": [
+            {"fingerIdentifier": 1, "value": 0.5}]}}}}]}),
+    ("Base", "SequenceInfoNotification", {"eventIdentifier": "SEQUENCE_TASK_COMPLETED", "taskIndex": 1,
+                                          "sequenceHandle": {"identifier": 4}, "abortDetails": "ENTITY_NOT_FOUND"}),
+    ("Base", "ConfigurationChangeNotification", {"event": "CONFIGURATION_CREATED",
+                                                 "userProfileHandle": {"identifier": 9, "permission": 7},
+                                                 "connection": {"connectionIdentifier": 3}}),
+    ("Base", "FullUserProfile", {"userProfile": {"username": "jcash", "firstname": "Johnny"}, "password": "pwd"}),
     ("ControlConfig", "KinematicLimits", {"controlMode": "CARTESIAN_WAYPOINT_TRAJECTORY", "twistLinear": 0.25,
                                           "jointSpeedLimits": [60.0] * 6, "jointAccelerationLimits": [80.0] * 6}),
     ("DeviceManager", "DeviceHandles", {"deviceHandle": [{"deviceType": "BASE", "deviceIdentifier": 1},
