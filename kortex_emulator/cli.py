@@ -55,14 +55,14 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=getattr(logging, args.log_level.upper(), logging.INFO),
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     log = logging.getLogger("kortex-emulator")
+    from .emulator import Emulator
+
     try:
         cfg = config_from_args(args)
+        emulator = Emulator(cfg)  # preloads the configured zones, sequences and users, or refuses them
     except ValueError as exc:
         print(f"kortex-emulator: {exc}", file=sys.stderr)
         return 2
-    from .emulator import Emulator
-
-    emulator = Emulator(cfg)
     try:
         emulator.start()
     except OSError as exc:

@@ -37,6 +37,11 @@ class EmulatorConfig:
     #: Gripper position at start: 0 open .. 1 closed (closed: the virtual camera then shows no
     #: finger outside the gripper body).
     gripper_position: float = 1.0
+    #: Preloaded entities, each as the Kortex message in protobuf JSON (the field names of the
+    #: API, camelCase or snake_case): ProtectionZone, Sequence, and FullUserProfile.
+    protection_zones: list[dict[str, Any]] = field(default_factory=list)
+    sequences: list[dict[str, Any]] = field(default_factory=list)
+    users: list[dict[str, Any]] = field(default_factory=list)
 
     @classmethod
     def from_file(cls, path: str | Path) -> "EmulatorConfig":
@@ -74,6 +79,10 @@ class EmulatorConfig:
                 raise ValueError(f"{source}: {name} {value} is not a port number")
         if not self.credentials:
             raise ValueError(f"{source}: credentials must name at least one user")
+        for name in ("protection_zones", "sequences", "users"):
+            entries = getattr(self, name)
+            if not isinstance(entries, list) or not all(isinstance(e, dict) for e in entries):
+                raise ValueError(f"{source}: {name} must be a list of mappings (Kortex messages as protobuf JSON)")
         if not 0.0 <= self.gripper_position <= 1.0:
             raise ValueError(f"{source}: gripper_position {self.gripper_position} must be in [0, 1] (0 open, 1 closed)")
         if self.table_to_base is not None:

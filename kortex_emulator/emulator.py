@@ -14,7 +14,8 @@ from neucf_hw.kortex.server import KortexServer, ServiceTable
 from .config import EmulatorConfig
 from .core import EmulatorCore
 from .dispatcher import EmulatorDispatcher
-from .services import base_service, config_service, cyclic_service, gripper, session_service
+from .services import (base_service, config_service, configuration, cyclic_service, gripper, protection_zones,
+                       session_service)
 
 log = logging.getLogger(__name__)
 
@@ -25,8 +26,13 @@ class Emulator:
         self.config.validate()
         self.core = EmulatorCore(self.config)
         table = ServiceTable()
-        for module in (session_service, base_service, cyclic_service, config_service, gripper):
-            module.register(table, self.core)
+        try:
+            for module in (session_service, base_service, cyclic_service, config_service, gripper, configuration,
+                           protection_zones):
+                module.register(table, self.core)
+        except ValueError:  # a preloaded entity was refused
+            self.core.stop()
+            raise
         self.table = table
         self.server = KortexServer(EmulatorDispatcher(table, self.core), self.config.host, self.config.port,
                                    self.config.udp_port)

@@ -70,6 +70,7 @@ from .motion import (
     plan_joint_motion,
 )
 from .planar import DEFAULT_TABLE, TableTransform, start_joints_deg
+from .zones import ABORT_SUB_CODE, BRAKE_MARGIN_M, TRAJECTORY_INFO, ZoneGuard, brake_index, stop_distance, stop_time
 
 log = logging.getLogger(__name__)
 
@@ -107,6 +108,7 @@ class MotionEvent:
     motion_id: int
     abort_sub_code: str | None = None
     message: str = ""
+    info: str | None = None  # a TrajectoryInfoType name, e.g. ENTERING_PROTECTION_ZONE
 
 
 def _vec(values, n: int, what: str) -> np.ndarray:
@@ -181,6 +183,7 @@ class ArmSim:
         self._ctl_lim = replace(self.lim, dt=self._ctl_dt)
         self._online_dqd = 4.0 * qdd_max * self._ctl_dt  # bound on online reference accelerations
         self._plan_cache: tuple | None = None  # (key, limits, plan) of the last validated waypoint list
+        self.zone_guard = ZoneGuard()  # protection zones the tool is kept out of (see .zones)
         self._tick = 0  # steps done in the current online control block
         self._blk_len = self._ctl_steps
         self._blk_w = np.zeros((3, 6))  # rows: scratch (q), block start velocity, its change
@@ -279,8 +282,8 @@ class ArmSim:
         with self._lock:
             self._listeners.remove(fn)
 
-    def _emit(self, kind: str, mid: int, sub: str | None = None, msg: str = "") -> None:
-        ev = MotionEvent(kind, mid, sub, msg)
+    def _emit(self, kind: str, mid: int, sub: str | None = None, msg: str = "", info: str | None = None) -> None:
+        ev = MotionEvent(kind, mid, sub, msg, info)
         for fn in list(self._listeners):
             try:
                 fn(ev)
@@ -314,6 +317,11 @@ class ArmSim:
                 if type(gen) is PlannedMotion:
                     k = gen.k
                     m = min(n - i, gen.n - k)
+                    if gen.brake_at is not None:  # a protection zone ahead
+                        if k >= gen.brake_at:
+                            self._zone_brake(gen.brake_zone)
+                            continue
+                        m = min(m, gen.brake_at - k)
                     self._follow_plan(gen, k, m)
                     gen.k = k + m
                     self._steps += m
@@ -425,25 +433,36 @@ class ArmSim:
         if kind == "low_level":
             gen.sync(qd)
             return qd
-        if kind != "stop" and self._near_limits():
-            # Brake before a joint limit.
-            q = q_ref
+        if kind != "stop" and self._must_brake(gen, qd, scale):
+            return qd_ref.copy()
+        if gen.at_rest:
+            self._finish()
+            return np.zeros(6)
+        return qd
+
+    def _must_brake(self, gen, qd: np.ndarray, scale: float) -> bool:
+        """Abort and brake an online motion heading into a joint limit, a protection zone or the
+        workspace boundary (a twist its Cartesian reference cannot follow)."""
+        lim, q = self.lim, self.q_ref
+        if self._near_limits():
             dist = np.where(qd > 0, lim.q_upper - q, q - lim.q_lower)
             need = qd * qd / (2.0 * lim.qdd_max) + np.abs(qd) * (self._brake_time + self._ctl_dt) + 1e-3
             hit = (np.abs(qd) > 1e-9) & (dist < need)
             if hit.any():
                 self._abort_and_stop("CONTROL_JOINT_POSITION_LIMIT",
                                      f"joint(s) {np.nonzero(hit)[0].tolist()} at their limit")
-                return qd_ref.copy()
-        if kind != "stop" and gen.cartesian:
+                return True
+        if self.zone_guard.zones:
+            zone = self._online_zone_hit(gen, qd, scale)
+            if zone is not None:
+                self._zone_brake(zone)
+                return True
+        if gen.cartesian:
             ex, ey, ez = gen.error[:3].tolist()
             if ex * ex + ey * ey + ez * ez > 1e-4:
                 self._abort_and_stop("CONTROL_OUTSIDE_WORKSPACE", "twist reached the workspace boundary")
-                return qd_ref.copy()
-        if gen.at_rest:
-            self._finish()
-            return np.zeros(6)
-        return qd
+                return True
+        return False
 
     def _near_limits(self) -> bool:
         """Cheap pre-test: could any joint reach its limit within the worst-case braking distance?"""
@@ -458,22 +477,58 @@ class ArmSim:
         if mid is not None:
             self._emit("end", mid)
 
-    def _abort_current(self, sub: str, msg: str) -> None:
+    def _abort_current(self, sub: str, msg: str, info: str | None = None) -> None:
         mid = self._id
         self._id = None
         if mid is not None:
-            self._emit("abort", mid, sub, msg)
+            self._emit("abort", mid, sub, msg, info)
 
     def _stop_generator(self, cartesian: bool):
         if cartesian:
             return TwistGenerator(self.kin, self._ctl_lim, self.q_ref, self.qd_ref)
         return JointVelocityGenerator(self._ctl_lim, self.qd_ref, np.zeros(6))
 
-    def _abort_and_stop(self, sub: str, msg: str) -> None:
+    def _abort_and_stop(self, sub: str, msg: str, info: str | None = None) -> None:
         cart = bool(getattr(self._gen, "cartesian", False))
-        self._abort_current(sub, msg)
+        self._abort_current(sub, msg, info)
         self._gen, self._kind = self._stop_generator(cart), "stop"
         self._tick = 0
+
+    # -- protection zones (geometry and rules in .zones) ---------------------------------------
+    def _zone_brake(self, zone_id: int) -> None:
+        self._abort_and_stop(ABORT_SUB_CODE, f"protection zone {zone_id} reached", TRAJECTORY_INFO)
+        self.zone_guard.report(zone_id, "REACHED")
+
+    def _stop_distance(self, speed, qd_rows: np.ndarray, cartesian: bool):
+        """Tool stopping distance from ``speed`` (m/s): Cartesian motions brake along their path at the
+        linear limits; joint motions stop all joints together in the slowest joint's stopping time."""
+        if cartesian:
+            return stop_distance(speed, self.lim.lin_a, self.lim.lin_j)
+        t = stop_time(np.atleast_2d(qd_rows), self.lim.qdd_max, self.lim.qddd_max).max(axis=1)
+        return 0.5 * np.abs(speed) * (t if np.ndim(speed) else float(t[0]))
+
+    def _online_zone_hit(self, gen, qd: np.ndarray, scale: float) -> int | None:
+        """A zone the motion must brake for now: checked once per control block, so the tool may
+        cover one more block before braking starts (``speed * ctl_dt``)."""
+        if gen.cartesian:  # the Cartesian reference the twist moves along, at the governors' scale
+            p, v = self.kin.tool_se3(self.q_ref).translation, gen.v[:3] * scale
+        else:
+            p, v = self.kin.tool_se3(self.q_ref).translation, self.kin.jacobian(self.q_ref)[:3] @ qd
+        speed = float(np.linalg.norm(v))
+        reach = self._stop_distance(speed, qd, gen.cartesian) + speed * self._ctl_dt + BRAKE_MARGIN_M
+        return self.zone_guard.heading_into(p, v, float(reach))
+
+    def _plan_zone_brake(self, plan: PlannedMotion, stride: int = 4) -> None:
+        """Mark where ``plan`` must brake to stop before its first entry into a zone."""
+        idx = np.unique(np.r_[np.arange(0, plan.n, stride), plan.n - 1])
+        points = np.array([self.kin.tool_se3(plan.q_now[k]).translation for k in idx])
+        entry = self.zone_guard.first_entry(points)
+        if entry is None:
+            return
+        k, zone_id = entry
+        rows = plan.qd_now[idx[:k + 1]]
+        j = brake_index(points, stride * self.dt, k, lambda v: self._stop_distance(v, rows, plan.cartesian))
+        plan.brake_at, plan.brake_zone = int(idx[j]), zone_id
 
     # -- commands ----------------------------------------------------------------------------
     def _check_ready(self, high_level: bool = True) -> None:
@@ -484,6 +539,10 @@ class ArmSim:
 
     def _start(self, gen, kind: str) -> int:
         self._tick = 0
+        if type(gen) is PlannedMotion:
+            gen.brake_at = gen.brake_zone = None
+            if self.zone_guard.zones:
+                self._plan_zone_brake(gen)
         mid = self._next_id
         self._next_id += 1
         self._abort_current("SUB_ERROR_NONE", f"replaced by motion {mid}")

@@ -94,6 +94,8 @@ class PlannedMotion:
         self.cartesian = cartesian
         self.k = 0
         self.n = len(q)
+        self.brake_at: int | None = None  # step at which to brake for a protection zone (arm.py)
+        self.brake_zone: int | None = None
 
 
 # -- helpers -------------------------------------------------------------------------------------

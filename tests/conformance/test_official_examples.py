@@ -156,6 +156,9 @@ def _at_position(xyz_m) -> Callable[[Emulator], None]:
     return check
 
 
+HOME_DEG = next(angles for name, angles in DEFAULT_ACTIONS.values() if name == "Home")
+
+
 def _moved_away_from_home(emu: Emulator) -> None:
     """03-twist_command: Home, then 5 s of 3 cm/s along tool y: the tool ends well away from Home."""
     _settled(emu)
@@ -164,6 +167,15 @@ def _moved_away_from_home(emu: Emulator) -> None:
         home = np.asarray(emu.core.arm.forward_kinematics(signed180(np.asarray(home_deg, dtype=float))))
     moved = float(np.linalg.norm(_tool_pose(emu)[:3] - home[:3]))
     assert 0.08 < moved < 0.25, f"the twist moved the tool {moved:.3f} m from Home (expected about 0.15 m)"
+
+
+def _zone_never_entered(emu: Emulator) -> None:
+    """100/02 (written for the Gen3's longer reach): the 5 cm/s twist toward the zone (x from 0.725 m)
+    ends at the Gen3-lite's workspace boundary first, so the tool never enters the zone (our own tests
+    drive into zones); the example deleted its zone and went back Home."""
+    assert not [e for e in emu.core.protection_zones.history if e[1] == "ENTERED"]
+    assert emu.core.arm.zone_guard.zones == {}
+    _at_joints(HOME_DEG)(emu)
 
 
 @dataclass(frozen=True)
@@ -190,6 +202,9 @@ EXAMPLES = [
     Example("100-Overview/01-devices_routing.py", 30, ("-- BASE: id = 1 --", "SMALL_ACTUATOR", "macAddress: ",
                                                        "-- INTERCONNECT: id = 8 --")),
     Example("111-kinematics/01-compute-kinematics.py", 30, ("Pose calculated", "Computing Inverse Kinematics")),
+    Example("100-Overview/02-protection_zones_configuration.py", 90,
+            ("Cartesian movement completed", "Moving towards the protection zone for 4 seconds...",
+             "Stopping the robot..."), True, _zone_never_entered),
     Example("102-Movement_high_level/01-move_angular_and_cartesian.py", 60,
             ("Safe position reached", "Cartesian movement completed", "Angular movement completed"), True,
             _at_joints([0.0] * 6)),

@@ -58,3 +58,16 @@ def test_bad_configuration_is_refused_with_a_message(tmp_path):
     proc = _start("--config", str(cfg))
     out, _ = proc.communicate(timeout=30)
     assert proc.returncode == 2 and "unknown setting" in out
+
+
+def test_config_with_a_zero_size_zone_is_refused_in_one_line(tmp_path):
+    cfg = tmp_path / "zones.yaml"
+    cfg.write_text("protection_zones:\n  - name: flat\n    isEnabled: true\n    shape:\n"
+                   "      shapeType: RECTANGULAR_PRISM\n      origin: {x: 0.4, y: 0.0, z: 0.1}\n"
+                   "      dimensions: [0.1, 0.0, 0.1]\n")
+    proc = _start("--config", str(cfg), "--port", "0", "--udp-port", "0", "--no-scene")
+    out, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 2, out
+    lines = [line for line in out.splitlines() if line.strip()]
+    assert len(lines) == 1 and "protection_zones[0]" in lines[0] and "positive" in lines[0], out
+    assert "Traceback" not in out
