@@ -93,8 +93,11 @@ class EmulatorCore:
         self.motion_watchers: list[Callable] = []
         #: Called with "stop" or "estop" when the arm is stopped by Stop / ApplyEmergencyStop.
         self.stop_hooks: list[Callable[[str], None]] = [self._stop_devices]
-        #: ExecuteAction's own path (set by base_service): fn(session, action) -> motion/run id or None.
+        #: ExecuteAction's own path (set by base_service): fn(session, action) -> motion/run id or None,
+        #: and its parameter check without running: fn(action).
         self.execute_action: Optional[Callable] = None
+        self.check_action: Optional[Callable] = None
+        self.sequence_playing = False  # arm state SERVOING_PLAYING_SEQUENCE (services.sequences)
         self.clock.on_advance(self._tick_devices)
         self.clock.on_advance(self.publish_pending)
 
@@ -231,6 +234,8 @@ class EmulatorCore:
             return Common_pb2.ARMSTATE_IN_FAULT
         if self.servoing_mode == Base_pb2.LOW_LEVEL_SERVOING:
             return Common_pb2.ARMSTATE_SERVOING_LOW_LEVEL
+        if self.sequence_playing:
+            return Common_pb2.ARMSTATE_SERVOING_PLAYING_SEQUENCE
         return Common_pb2.ARMSTATE_SERVOING_READY
 
     def _publish_arm_state(self) -> None:

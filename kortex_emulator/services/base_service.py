@@ -138,9 +138,7 @@ class BaseService:
         executor = self.core.action_executors.get(kind)
         if executor is not None:  # gripper, delay, sequence: served by their own modules
             return executor(session, action, handle)
-        builders = {"reach_joint_angles": self._joint_motion, "reach_pose": self._pose_motion,
-                    "execute_waypoint_list": self._waypoint_motion, "send_twist_command": self._twist_motion,
-                    "send_joint_speeds": self._joint_speed_motion}
+        builders = self._builders()
         if kind in builders:
             return self.core.start_motion(session, builders[kind](getattr(action, kind)), handle)
         if kind == "execute_action":  # a stored action, by its handle
@@ -156,6 +154,21 @@ class BaseService:
             raise KortexError(f"action type {kind} is not supported by the emulator", Errors_pb2.ERROR_DEVICE,
                               Errors_pb2.UNSUPPORTED_ACTION)
         return None
+
+    def _builders(self) -> dict[str, Callable]:
+        """Arm motions by action kind: each validates its parameters and returns a start function."""
+        return {"reach_joint_angles": self._joint_motion, "reach_pose": self._pose_motion,
+                "execute_waypoint_list": self._waypoint_motion, "send_twist_command": self._twist_motion,
+                "send_joint_speeds": self._joint_speed_motion}
+
+    def check_action(self, action: Base_pb2.Action) -> None:
+        """Validate an arm motion's parameters, or a stored action's existence, without running it."""
+        kind = action.WhichOneof("action_parameters")
+        builders = self._builders()
+        if kind in builders:
+            builders[kind](getattr(action, kind))
+        elif kind == "execute_action":
+            self._stored_action(action.execute_action.identifier)
 
     # ------------------------------------------------------ motion builders
     def _joint_motion(self, cja: Base_pb2.ConstrainedJointAngles) -> Callable[[], int]:
@@ -455,7 +468,7 @@ def _trajectory_error_type(sub_name: str) -> int:
 
 def register(table: ServiceTable, core: EmulatorCore) -> None:
     s = BaseService(core)
-    core.execute_action = s.run_action
+    core.execute_action, core.check_action = s.run_action, s.check_action
     routes = {
         "ReadAllActions": s.read_all_actions,
         "ReadAction": s.read_action,
