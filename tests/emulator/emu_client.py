@@ -75,6 +75,16 @@ class Client:
         self.router.subscribe(BASE, handle.identifier, on)
         return got
 
+    def settle(self, emu: Emulator) -> None:
+        """Every notification the emulator has published so far has reached this client's callbacks:
+        flush the emulator's sender, make a round trip (TCP keeps the order), then let the client's
+        notification thread run through what it had queued."""
+        emu.core.notifier.flush()
+        self.call("Session.KeepAlive")
+        done = threading.Event()
+        self.router._notify_queue.put((lambda payload: done.set(), b""))
+        assert done.wait(5.0), "the client's notification thread is stuck"
+
     def wait_for(self, what: Callable[[], bool], timeout: float = 5.0, advance: Optional[Emulator] = None) -> None:
         """Wait until ``what()`` is true; with ``advance``, run its lockstep clock 20 ms at a time meanwhile."""
         deadline = time.monotonic() + timeout

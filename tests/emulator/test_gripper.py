@@ -114,10 +114,10 @@ def test_gripper_action_reports_start_and_end(emu, client):
     action.handle.action_type = Base_pb2.SEND_GRIPPER_COMMAND
     action.send_gripper_command.CopyFrom(command(Base_pb2.GRIPPER_POSITION, 0.5))
     client.call("Base.ExecuteAction", action)
-    emu.core.notifier.flush()
+    client.settle(emu)
     assert client.wait_event({Base_pb2.ACTION_START}).handle.identifier == 4321
     emu.core.clock.advance(0.5)
-    emu.core.notifier.flush()
+    client.settle(emu)
     assert not [e for e in client.events if e.action_event == Base_pb2.ACTION_END]
     emu.core.clock.advance(0.6)
     end = client.wait_event({Base_pb2.ACTION_END, Base_pb2.ACTION_ABORT})

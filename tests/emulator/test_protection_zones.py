@@ -52,7 +52,7 @@ def go_to_start(emu: Emulator, client: Client) -> None:
     assert np.abs(emu.core.arm.tool_pose()[:3] - START[:3]).max() < 1e-4
 
 
-def run(emu: Emulator, seconds: float, zone: Base_pb2.ProtectionZone) -> tuple[float, bool]:
+def run(emu: Emulator, client: Client, seconds: float, zone: Base_pb2.ProtectionZone) -> tuple[float, bool]:
     """Advance 1 ms at a time: (peak tool speed, whether the tool was ever inside ``zone``)."""
     geometry = zone_geometry(zone)
     peak, inside = 0.0, False
@@ -61,7 +61,7 @@ def run(emu: Emulator, seconds: float, zone: Base_pb2.ProtectionZone) -> tuple[f
         with emu.core.lock:
             peak = max(peak, float(np.linalg.norm(emu.core.arm.tool_twist()[:3])))
             inside |= bool(geometry.inside(emu.core.arm.tool_pose()[:3])[0])
-    emu.core.notifier.flush()
+    client.settle(emu)
     return peak, inside
 
 
@@ -87,7 +87,7 @@ def test_twist_into_a_zone_stops_at_its_boundary(emu, client, direction, speed):
     twist.reference_frame = Common_pb2.CARTESIAN_REFERENCE_FRAME_BASE
     twist.twist.linear_x, twist.twist.linear_y, twist.twist.linear_z = (float(v) for v in u * speed)
     client.call("Base.ExecuteAction", action)
-    peak, inside = run(emu, gap / min(speed, SPEED_LIMIT) + 1.0, zone)
+    peak, inside = run(emu, client, gap / min(speed, SPEED_LIMIT) + 1.0, zone)
     travelled = (emu.core.arm.tool_pose()[:3] - START[:3]) @ u
     assert 0.0 <= gap - travelled <= 0.005, f"stopped {1000 * (gap - travelled):.2f} mm before the boundary"
     assert not inside and not emu.core.arm.busy
@@ -109,7 +109,7 @@ def test_reach_into_a_zone_stops_at_its_boundary_and_a_disabled_zone_does_not(em
     p = target.reach_pose.target_pose
     p.x, p.y, p.z, p.theta_x, p.theta_y, p.theta_z = START[0] + 0.2, START[1], START[2], *START[3:]
     client.call("Base.ExecuteAction", target)
-    peak, inside = run(emu, 3.0, zone)
+    peak, inside = run(emu, client, 3.0, zone)
     stop_gap = START[0] + 0.10 - emu.core.arm.tool_pose()[0]
     assert 0.0 <= stop_gap <= 0.005 and not inside and peak <= SPEED_LIMIT + 1e-6, stop_gap
     assert client.wait_event({Base_pb2.ACTION_START}).handle.identifier == 7
@@ -118,7 +118,7 @@ def test_reach_into_a_zone_stops_at_its_boundary_and_a_disabled_zone_does_not(em
     zone.is_enabled = False  # a disabled zone is stored but not enforced
     client.call("Base.UpdateProtectionZone", zone)
     client.call("Base.ExecuteAction", target)
-    run(emu, 3.0, zone)
+    run(emu, client, 3.0, zone)
     assert emu.core.arm.tool_pose()[0] == pytest.approx(START[0] + 0.2, abs=1e-4)
     assert client.wait_event({Base_pb2.ACTION_END}).handle.identifier == 7
 
@@ -143,7 +143,7 @@ def test_zone_crud_and_configuration_change_notifications(emu, client):
     with pytest.raises(KortexServerError) as info:
         client.call("Base.ReadProtectionZone", b, Base_pb2.ProtectionZone)
     assert info.value.sub_code == Errors_pb2.ENTITY_NOT_FOUND
-    emu.core.notifier.flush()
+    client.settle(emu)
     client.wait_for(lambda: len(changes) == 4)
     assert [(c.event, c.protection_zone_handle.identifier) for c in changes] == [
         (Base_pb2.CONFIGURATION_CREATED, 1), (Base_pb2.CONFIGURATION_CREATED, 2),
@@ -167,7 +167,7 @@ def test_zone_of_zero_or_bad_size_is_refused_and_nothing_changes(emu, client, si
     assert info.value.sub_code == Errors_pb2.INVALID_PARAM
     assert client.call("Base.ReadAllProtectionZones", None, Base_pb2.ProtectionZoneList) == before
     assert emu.core.arm.zone_guard.zones == guarded
-    emu.core.notifier.flush()
+    client.settle(emu)
     assert [c.event for c in changes] == [Base_pb2.CONFIGURATION_CREATED]
     with pytest.raises(KortexServerError) as info:  # and an unknown handle
         client.call("Base.DeleteProtectionZone", Base_pb2.ProtectionZoneHandle(identifier=42))
@@ -185,7 +185,7 @@ def test_tool_inside_a_new_zone_is_reported_and_may_leave(emu, client):
     emu.core.clock.advance(1.5)
     client.call("Base.Stop")
     emu.core.clock.advance(0.5)
-    emu.core.notifier.flush()
+    client.settle(emu)
     assert [n.event for n in notes] == [Base_pb2.ENTERED, Base_pb2.EXITED]
     assert emu.core.arm.tool_pose()[1] > 0.03
 

@@ -68,13 +68,13 @@ def events(notes) -> list[tuple[int, int]]:
     return [(n.event_identifier, n.task_index) for n in notes]
 
 
-def play_until(emu, notes, event, index=None, max_s=60.0) -> None:
+def play_until(emu, client, notes, event, index=None, max_s=60.0) -> None:
     """Advance 10 ms at a time until a new notification ``event`` (for task ``index``) arrives."""
     first, t = len(notes), 0.0
     while t < max_s:
         emu.core.clock.advance(0.01)
         t += 0.01
-        emu.core.notifier.flush()
+        client.settle(emu)
         if any(n.event_identifier == event and index in (None, n.task_index) for n in notes[first:]):
             return
     raise AssertionError(f"no event {event} in {max_s} s: {events(notes)}")
@@ -87,7 +87,7 @@ def test_tasks_run_in_order_with_their_delays(emu, client):
     client.call("Base.PlaySequence", handle)
     assert client.call("Base.GetArmState", None, Base_pb2.ArmStateInformation).active_state == \
         Common_pb2.ARMSTATE_SERVOING_PLAYING_SEQUENCE
-    play_until(emu, notes, S.SEQUENCE_COMPLETED)
+    play_until(emu, client, notes, S.SEQUENCE_COMPLETED)
     times = [n.timestamp.sec + n.timestamp.usec * 1e-6 for n in notes]  # emulator time of each event
     assert events(notes) == [(S.SEQUENCE_STARTED, 0)] + [
         e for i in range(4) for e in ((S.SEQUENCE_TASK_STARTED, i), (S.SEQUENCE_TASK_COMPLETED, i))] + [
@@ -118,13 +118,13 @@ def test_pause_resume_and_stop(emu, client):
         client.call("Base.PauseSequence")
     assert info.value.sub_code == Errors_pb2.ROBOT_NOT_MOVING
     client.call("Base.ResumeSequence")  # task 0 again, from where the arm stopped
-    play_until(emu, notes, S.SEQUENCE_TASK_STARTED, 1)  # then task 1, the delay
+    play_until(emu, client, notes, S.SEQUENCE_TASK_STARTED, 1)  # then task 1, the delay
     assert np.abs(emu.core.arm.joint_positions_deg()).max() < 0.05  # task 0 finished at Zero
     emu.core.clock.advance(1.0)
     client.call("Base.PauseSequence")  # pause the delay after 1 of its 3 s
     emu.core.clock.advance(5.0)
     client.call("Base.ResumeSequence")
-    play_until(emu, notes, S.SEQUENCE_TASK_COMPLETED, 1)
+    play_until(emu, client, notes, S.SEQUENCE_TASK_COMPLETED, 1)
 
     def at(event):
         return [n.timestamp.sec + n.timestamp.usec * 1e-6 for n in notes if (n.event_identifier, n.task_index) == event]
@@ -135,8 +135,9 @@ def test_pause_resume_and_stop(emu, client):
     assert (paused - started) + (done - resumed) == pytest.approx(3.0, abs=0.011)  # 3 s of delay, paused or not
     assert events(notes)[-1] == (S.SEQUENCE_TASK_STARTED, 2)
     client.call("Base.StopSequence")
-    emu.core.notifier.flush()
-    assert (notes[-1].event_identifier, notes[-1].abort_details) == (S.SEQUENCE_ABORTED, Errors_pb2.CONTROL_MANUAL_STOP)
+    client.settle(emu)
+    client.wait_for(lambda: notes[-1].event_identifier == S.SEQUENCE_ABORTED)
+    assert notes[-1].abort_details == Errors_pb2.CONTROL_MANUAL_STOP
     assert events(notes).count((S.SEQUENCE_PAUSED, 0)) == 1 and (S.SEQUENCE_PAUSED, 1) in events(notes)
     client.call("Base.StopSequence")  # nothing playing: harmless
     with pytest.raises(KortexServerError) as info:
@@ -151,7 +152,8 @@ def test_a_task_aborted_by_stop_aborts_the_sequence_and_loops_repeat(emu, client
     emu.core.clock.advance(0.5)
     client.call("Base.Stop")
     emu.core.clock.advance(0.1)
-    emu.core.notifier.flush()
+    client.settle(emu)
+    client.wait_for(lambda: notes[-1].event_identifier == S.SEQUENCE_ABORTED)
     assert (notes[-1].event_identifier, notes[-1].task_index, notes[-1].abort_details) == \
         (S.SEQUENCE_ABORTED, 0, Errors_pb2.CONTROL_MANUAL_STOP)
     notes.clear()
@@ -160,12 +162,13 @@ def test_a_task_aborted_by_stop_aborts_the_sequence_and_loops_repeat(emu, client
                                      Base_pb2.SequenceHandle))
     client.call("Base.PlayAdvancedSequence", loop)
     emu.core.clock.advance(8.0)
-    emu.core.notifier.flush()
+    client.settle(emu)
+    client.wait_for(lambda: len([n for n in notes if n.event_identifier == S.SEQUENCE_TASK_COMPLETED]) >= 5)
     completed = [i for e, i in events(notes) if e == S.SEQUENCE_TASK_COMPLETED]
     assert completed[:5] == [0, 1, 2, 0, 1] and S.SEQUENCE_COMPLETED not in [e for e, _ in events(notes)]
     client.call("Base.StopSequence")
-    emu.core.notifier.flush()
-    assert notes[-1].event_identifier == S.SEQUENCE_ABORTED
+    client.settle(emu)
+    client.wait_for(lambda: notes[-1].event_identifier == S.SEQUENCE_ABORTED)
 
 
 def test_sequence_crud_and_configuration_changes(emu, client):
@@ -193,7 +196,7 @@ def test_sequence_crud_and_configuration_changes(emu, client):
         with pytest.raises(KortexServerError) as info:
             client.call(rpc, b, Base_pb2.Sequence if rpc == "Base.ReadSequence" else None)
         assert info.value.sub_code == Errors_pb2.ENTITY_NOT_FOUND
-    emu.core.notifier.flush()
+    client.settle(emu)
     assert [(c.event, c.sequence_handle.identifier) for c in changes] == [
         (Base_pb2.CONFIGURATION_CREATED, 1), (Base_pb2.CONFIGURATION_CREATED, 2),
         (Base_pb2.CONFIGURATION_UPDATED, 1), (Base_pb2.CONFIGURATION_DELETED, 2)]
@@ -225,7 +228,7 @@ def test_bad_sequences_are_refused_and_nothing_changes(emu, client, bad, sub):
         client.call("Base.UpdateSequence", update)
     assert info.value.sub_code == sub
     assert client.call("Base.ReadAllSequences", None, Base_pb2.SequenceList) == before
-    emu.core.notifier.flush()
+    client.settle(emu)
     assert [c.event for c in changes] == [Base_pb2.CONFIGURATION_CREATED]
     # the next sequence still gets the next identifier: the refused one used none
     assert client.call("Base.CreateSequence", sequence(delay(1)), Base_pb2.SequenceHandle).identifier == 2
@@ -237,7 +240,7 @@ def test_delay_action_ends_after_its_duration(emu, client):
     action.handle.identifier = 555
     client.call("Base.ExecuteAction", action)
     emu.core.clock.advance(1.98)
-    emu.core.notifier.flush()
+    client.settle(emu)
     assert [e.action_event for e in client.events] == [Base_pb2.ACTION_START]
     emu.core.clock.advance(0.04)
     end = client.wait_event({Base_pb2.ACTION_END})
