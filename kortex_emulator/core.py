@@ -70,7 +70,12 @@ class EmulatorCore:
         self.lock = threading.RLock()
         self.clock = PhysicsClock(self.arm, self.lock, config.lockstep, config.physics_dt)
         self.notifier = Notifier()
-        self.sessions = SessionRegistry(config.credentials, on_connection_timeout=self._connection_timeout,
+        from .users import UserStore
+
+        self.users = UserStore(config.credentials)
+        #: Called with ("login" | "logout", session) when a session opens or closes (services.users).
+        self.session_hooks: list[Callable] = []
+        self.sessions = SessionRegistry(self.users, on_connection_timeout=self._connection_timeout,
                                         on_session_closed=self._session_closed, rng_seed=config.seed or None)
         self.servoing_mode = Base_pb2.SINGLE_LEVEL_SERVOING
         self.low_level_owner: Optional[int] = None
@@ -185,6 +190,14 @@ class EmulatorCore:
     def _session_closed(self, session: Session, reason: str) -> None:
         self.notifier.drop_connection(session.conn)
         self._release(session, f"closed ({reason})")
+        self.run_session_hooks("logout", session)
+
+    def run_session_hooks(self, event: str, session: Session) -> None:
+        for hook in list(self.session_hooks):
+            try:
+                hook(event, session)
+            except Exception:
+                log.exception("session hook failed on %s of %s", event, session.label)
 
     # ----------------------------------------------------------- notifications
     def _on_motion_event(self, event) -> None:

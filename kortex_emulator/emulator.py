@@ -15,7 +15,7 @@ from .config import EmulatorConfig
 from .core import EmulatorCore
 from .dispatcher import EmulatorDispatcher
 from .services import (base_service, config_service, configuration, cyclic_service, gripper, protection_zones,
-                       sequences, session_service)
+                       sequences, session_service, users)
 
 log = logging.getLogger(__name__)
 
@@ -28,7 +28,7 @@ class Emulator:
         table = ServiceTable()
         try:
             for module in (session_service, base_service, cyclic_service, config_service, gripper, configuration,
-                           protection_zones, sequences):
+                           protection_zones, sequences, users):
                 module.register(table, self.core)
         except ValueError:  # a preloaded entity was refused
             self.core.stop()

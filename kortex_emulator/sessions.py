@@ -19,6 +19,7 @@ import random
 import threading
 import time
 from dataclasses import dataclass, field
+from collections.abc import Mapping
 from typing import Callable, Optional
 
 from neucf_hw.kortex.errors import KortexError
@@ -45,11 +46,12 @@ class Session:
 
 
 class SessionRegistry:
-    def __init__(self, credentials: dict[str, str] | None = None,
+    def __init__(self, credentials: Mapping[str, str] | None = None,
                  on_connection_timeout: Callable[[Session], None] = lambda s: None,
                  on_session_closed: Callable[[Session, str], None] = lambda s, why: None,
                  rng_seed: Optional[int] = None) -> None:
-        self.credentials = dict(credentials or {"admin": "admin"})
+        # a live mapping (kortex_emulator.users.UserStore): users created over the API can log in
+        self.credentials = credentials if credentials is not None else {"admin": "admin"}
         self.on_connection_timeout = on_connection_timeout
         self.on_session_closed = on_session_closed
         self._sessions: dict[int, Session] = {}

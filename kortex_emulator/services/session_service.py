@@ -12,7 +12,8 @@ def register(table: ServiceTable, core) -> None:
     sessions = core.sessions
 
     def create(conn: Connection, msg):
-        sessions.create(conn, msg.parse(Session_pb2.CreateSessionInfo))
+        session = sessions.create(conn, msg.parse(Session_pb2.CreateSessionInfo))
+        core.run_session_hooks("login", session)
         return Common_pb2.Empty()
 
     def close(conn: Connection, msg):
@@ -32,8 +33,7 @@ def register(table: ServiceTable, core) -> None:
             c = out.connection.add()
             c.connection_identifier = s.id
             c.connection_information = f"{s.conn.kind} {s.conn.peer[0]}:{s.conn.peer[1]}"
-            c.user_handle.identifier = 1 if s.username == "admin" else 2
-            c.user_handle.permission = 7
+            c.user_handle.CopyFrom(core.users.handle_of(s.username))
         return out
 
     table.register(CREATE_SESSION, create)

@@ -186,6 +186,7 @@ class Example:
     motion: bool = False  # uses the action-wait idiom: ACTION_ABORT would also "succeed"
     final: Optional[Callable[[Emulator], None]] = field(default=None, compare=False)
     connects: bool = True  # False: the example only builds messages (no session to close)
+    once: tuple[str, ...] = ()  # lines that must be printed exactly once
 
     @property
     def id(self) -> str:
@@ -198,7 +199,12 @@ EXAMPLES = [
     Example("000-Getting_Started/02-protobuf_object_manipulation.py", 30,
             ("Sequence ID with index : 10", "Sequence ID with object iterator : 20"), connects=False),
     Example("000-Getting_Started/03-api_mechanism.py", 30, ("Action name: Home", "Action type: REACH_JOINT_ANGLES")),
-    Example("000-Getting_Started/04-error_management.py", 30, ("Caught expected error",)),
+    Example("000-Getting_Started/05-notification.py", 40,
+            ('"event": "CONFIGURATION_CREATED"', '"userProfileHandle": {', "User jcash created",
+             "Deleting previously created user profile (jcash)"),
+            final=lambda emu: _only_admin(emu), once=("* Callback function called *",)),
+    Example("000-Getting_Started/04-error_management.py", 30,  # an empty FullUserProfile: USERNAME_EMPTY
+            ("Caught expected error", "Error_code:3 , Sub_error_code:105")),
     Example("100-Overview/01-devices_routing.py", 30, ("-- BASE: id = 1 --", "SMALL_ACTUATOR", "macAddress: ",
                                                        "-- INTERCONNECT: id = 8 --")),
     Example("111-kinematics/01-compute-kinematics.py", 30, ("Pose calculated", "Computing Inverse Kinematics")),
@@ -227,6 +233,10 @@ EXAMPLES = [
 ]
 
 
+def _only_admin(emu: Emulator) -> None:
+    assert [p.username for p in emu.core.users.profiles()] == ["admin"]  # jcash created, then deleted
+
+
 def _gripper_at(emu: Emulator, position: float) -> None:
     state = emu.core.gripper.state(emu.core.arm.time)
     assert not state.moving and abs(state.position - position) <= 0.01, state
@@ -244,6 +254,8 @@ def test_official_example(official: Official, emulator: Emulator, caplog, exampl
     assert result.returncode == 0, f"{example.path} exited with {result.returncode}{report}"
     for line in example.expect:
         assert line in result.stdout, f"{example.path} did not print {line!r}{report}"
+    for line in example.once:  # e.g. 000/05: no notification after Unsubscribe
+        assert result.stdout.count(line) == 1, f"{example.path} printed {line!r} {result.stdout.count(line)} times{report}"
     if example.motion:
         assert "ACTION_ABORT" not in result.stdout, f"a motion was aborted{report}"
         assert "ACTION_END" in result.stdout, report

@@ -15,6 +15,10 @@ from neucf_hw.kortex.transport import TcpTransport, UdpTransport
 from neucf_hw.pb import Base_pb2, Common_pb2
 
 
+class Recorded(list):
+    handle: Common_pb2.NotificationHandle
+
+
 class Client:
     """Router + session + action-notification recorder."""
 
@@ -59,11 +63,12 @@ class Client:
         self.session.close()
         self.router.close()
 
-    def record(self, topic: str, message_type) -> list:
+    def record(self, topic: str, message_type) -> "Recorded":
         """Subscribe to ``Base.<topic>`` (e.g. "OnNotificationSequenceInfoTopic"); returns the list that
-        fills with its notifications."""
+        fills with its notifications (``.handle``: the subscription's handle)."""
         handle = self.call(f"Base.{topic}", Common_pb2.NotificationOptions(), Common_pb2.NotificationHandle)
-        got: list = []
+        got = Recorded()
+        got.handle = handle
 
         def on(payload: bytes) -> None:
             note = message_type()

@@ -168,7 +168,7 @@ def test_wrong_credentials_are_refused(emu):
     assert info.value.sub_code == Errors_pb2.USER_NOT_FOUND
 
 
-@pytest.mark.parametrize("name,sub", [("Base.CreateUserProfile", Errors_pb2.UNIMPLEMENTED),
+@pytest.mark.parametrize("name,sub", [("Base.AddSequenceTasks", Errors_pb2.UNIMPLEMENTED),
                                       ("Base.GetWifiInformation", Errors_pb2.UNIMPLEMENTED)])
 def test_rpcs_not_emulated_answer_an_error(client, name, sub):
     with pytest.raises(KortexServerError) as info:

@@ -25,6 +25,7 @@ from kortex_emulator.dispatcher import EmulatorDispatcher
 from kortex_emulator.notifications import Notifier
 from kortex_emulator.services import session_service
 from kortex_emulator.sessions import SessionRegistry
+from kortex_emulator.users import UserStore
 from neucf_hw.kortex import codec
 from neucf_hw.kortex.framing import TcpFrameReader, encode_tcp
 from neucf_hw.kortex.header import HeaderFields
@@ -52,6 +53,10 @@ class CoreStub:
 
     sessions: SessionRegistry
     notifier: Notifier
+    users: UserStore
+
+    def run_session_hooks(self, event: str, session) -> None:
+        """No user topic here (the emulator's users service publishes it)."""
 
 
 class RecordingDispatcher(EmulatorDispatcher):
@@ -71,11 +76,11 @@ class WireServer:
 
     def __init__(self, credentials: dict[str, str] | None = None, rng_seed: int = 1234) -> None:
         self.connection_timeouts: list[int] = []
-        self.sessions = SessionRegistry(credentials or {"admin": "admin", "operator": "secret"},
-                                        on_connection_timeout=lambda s: self.connection_timeouts.append(s.id),
+        users = UserStore(credentials or {"admin": "admin", "operator": "secret"})
+        self.sessions = SessionRegistry(users, on_connection_timeout=lambda s: self.connection_timeouts.append(s.id),
                                         rng_seed=rng_seed)
         self.notifier = Notifier()
-        self.core = CoreStub(self.sessions, self.notifier)
+        self.core = CoreStub(self.sessions, self.notifier, users)
         self.table = ServiceTable()
         session_service.register(self.table, self.core)
         self._register_test_handlers()
