@@ -7,6 +7,7 @@ deleted, naming the entity's handle, the user who changed it and that user's con
 """
 from __future__ import annotations
 
+import logging
 from typing import Callable, Optional
 
 from google.protobuf import json_format
@@ -18,6 +19,8 @@ from neucf_hw.pb import Base_pb2, Common_pb2, Errors_pb2
 
 from ..core import EmulatorCore
 from ..sessions import Session
+
+log = logging.getLogger(__name__)
 
 CONFIG_TOPIC = uid("Base.OnNotificationConfigurationChangeTopic")
 #: Permission of entities created over the API: read, update and delete (Common.Permission bits).
@@ -70,6 +73,7 @@ def preload(entries: list, section: str, message_type, add: Callable[[PbMessage]
     for i, data in enumerate(entries):
         try:
             add(json_format.ParseDict(data, message_type()))
+            log.info("preloaded %s[%d]", section, i)
         except json_format.ParseError as exc:
             raise ValueError(f"{section}[{i}]: not a {message_type.DESCRIPTOR.name}: {exc}") from None
         except KortexError as exc:

@@ -22,6 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # run from a check
 from kortex_emulator.robot import AngularWaypoint, ArmSim, CartesianWaypoint, RobotConfig
 from kortex_emulator.robot.dynamics import JointDynamics
 from kortex_emulator.robot.model import build_model
+from kortex_emulator.robot.zones import Zone
 
 CHUNK = 20  # the lockstep clock's step batch
 
@@ -44,6 +45,36 @@ def _stepped(arm: ArmSim, k: int, chunk: int) -> float:
         arm.step(chunk)
     arm.step(k % chunk)
     return time.perf_counter() - t
+
+
+def _far_zones(arm: ArmSim) -> None:
+    """Three enabled protection zones the motions below never come near: the check runs, never brakes."""
+    zones = {i + 1: Zone.make("RECTANGULAR_PRISM", centre, np.eye(3), (0.1, 0.1, 0.1))
+             for i, centre in enumerate([(-0.4, 0.4, 0.3), (-0.4, -0.4, 0.3), (0.0, 0.5, 0.6)])}
+    arm.zone_guard.set_zones(zones)
+
+
+def zone_cases(n: int, rep: int) -> tuple[list[tuple[str, float]], dict[str, float]]:
+    """The cost of protection zones: a 40 Hz twist stream and a planned reach, with 3 zones set."""
+    def stream() -> float:
+        arm = _arm_at(26, 12)
+        _far_zones(arm)
+        t = time.perf_counter()
+        for k in range(n // 25):
+            arm.set_twist([0.02 * np.cos(k / 7), 0.05 + 0.05 * np.sin(k / 5), 0.0], [0, 0, 0])
+            arm.step(20)
+            arm.step(5)
+        return time.perf_counter() - t
+
+    def plan() -> float:
+        arm = _arm_at(26, 12)
+        _far_zones(arm)
+        t = time.perf_counter()
+        arm.reach_pose(arm.table_pose(10, 35))
+        return (time.perf_counter() - t) * 1e3
+
+    rows = [("twist, 40 Hz stream, 3 protection zones", (n // 25) * 25 / _best(stream, rep))]
+    return rows, {"reach_pose (26,12)->(10,35) cm, 3 zones": min(plan() for _ in range(rep))}
 
 
 def main() -> None:
@@ -169,6 +200,9 @@ def main() -> None:
         vmax = max(vmax, start.tool_speed())
     reach_s = start.time - t0
 
+    extra_rows, extra_ms = zone_cases(n, rep)
+    rows += extra_rows
+    plan_ms.update(extra_ms)
     a, b = np.zeros(6), np.ones(6)
 
     def probe() -> float:

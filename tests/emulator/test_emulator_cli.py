@@ -71,3 +71,17 @@ def test_config_with_a_zero_size_zone_is_refused_in_one_line(tmp_path):
     lines = [line for line in out.splitlines() if line.strip()]
     assert len(lines) == 1 and "protection_zones[0]" in lines[0] and "positive" in lines[0], out
     assert "Traceback" not in out
+
+
+def test_the_example_lab_setup_loads():
+    from kortex_emulator.config import EmulatorConfig
+    from kortex_emulator.emulator import Emulator, loopback_config
+
+    cfg = EmulatorConfig.from_file(REPO / "kortex_emulator" / "examples" / "lab_setup.yaml")
+    emu = Emulator(loopback_config(scene_port=None, protection_zones=cfg.protection_zones, sequences=cfg.sequences,
+                                   users=cfg.users))
+    try:
+        assert set(emu.core.arm.zone_guard.zones) == {1}  # the tray is stored disabled
+        assert "operator" in emu.core.users
+    finally:
+        emu.core.stop()
