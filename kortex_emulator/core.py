@@ -103,6 +103,7 @@ class EmulatorCore:
         self.execute_action: Optional[Callable] = None
         self.check_action: Optional[Callable] = None
         self.sequence_playing = False  # arm state SERVOING_PLAYING_SEQUENCE (services.sequences)
+        self.protection_zones = None  # services.protection_zones.ProtectionZones (its event history)
         self.clock.on_advance(self._tick_devices)
         self.clock.on_advance(self.publish_pending)
 

@@ -20,7 +20,8 @@ Resume / Stop, the SequenceInfo topic, and Delay actions.
   (SEQUENCE_TASK_STARTED). Pause or Resume with nothing to pause or resume answers ROBOT_NOT_MOVING.
   StopSequence aborts (CONTROL_MANUAL_STOP) and is harmless with nothing playing. A new
   PlaySequence replaces the playing one (aborted, SUB_ERROR_NONE); an advanced play ``in_loop``
-  starts over after its last task until stopped.
+  starts over after its last task until stopped. A sequence stops (aborted) when the session that
+  played it closes.
 - A playing sequence cannot be updated or deleted (ROBOT_MOVEMENT_IN_PROGRESS). The task-editing
   RPCs (AddSequenceTasks, SwapSequenceTasks, ...) are not emulated (UNIMPLEMENTED).
 - Sequences live as long as the emulator; ``EmulatorConfig.sequences`` preloads them.
@@ -287,6 +288,12 @@ class Sequences:
         fill_origin(note, self.core, p.session)
         self.core.notifier.publish(SEQUENCE_TOPIC, note)
 
+    def on_session(self, event: str, session: Session) -> None:
+        """A sequence stops with the session that played it (core.session_hooks)."""
+        with self._lock:
+            if event == "logout" and self.playing is not None and self.playing.session is session:
+                self._abort("CONTROL_MANUAL_STOP")
+
     # ------------------------------------------------------------------ delays
     def start_delay(self, session: Session, seconds: float, handle: Optional[Base_pb2.ActionHandle]) -> int:
         """A delay run: ends ``seconds`` of emulator time from now (ExecuteAction or a sequence task)."""
@@ -304,6 +311,7 @@ class Sequences:
 def register(table: ServiceTable, core: EmulatorCore) -> Sequences:
     s = Sequences(core)
     core.action_executors["delay"] = s.execute_delay
+    core.session_hooks.append(s.on_session)
     routes = {"CreateSequence": s.create, "UpdateSequence": s.update, "ReadSequence": s.read,
               "DeleteSequence": s.delete, "ReadAllSequences": s.read_all, "PlaySequence": s.play,
               "PlayAdvancedSequence": s.play_advanced, "PauseSequence": s.pause, "ResumeSequence": s.resume,

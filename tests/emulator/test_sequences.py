@@ -260,3 +260,16 @@ def test_config_preloads_sequences_and_refuses_bad_ones():
     bad = {"name": "bad", "tasks": [{"action": {"executeAction": {"identifier": 42}}}]}
     with pytest.raises(ValueError, match=r"sequences\[0\].*ENTITY_NOT_FOUND"):
         Emulator(loopback_config(scene_port=None, sequences=[bad]))
+
+
+def test_a_sequence_stops_with_the_session_that_played_it(emu, client):
+    notes = client.record("OnNotificationSequenceInfoTopic", Base_pb2.SequenceInfoNotification)
+    handle = client.call("Base.CreateSequence", sequence(delay(5), stored(HOME)), Base_pb2.SequenceHandle)
+    player = Client(emu)
+    player.call("Base.PlaySequence", handle)
+    emu.core.clock.advance(1.0)
+    player.close()
+    emu.core.clock.advance(5.0)
+    client.settle(emu)
+    assert [e for e, _ in events(notes)] == [S.SEQUENCE_STARTED, S.SEQUENCE_TASK_STARTED, S.SEQUENCE_ABORTED]
+    assert not emu.core.arm.busy and not emu.core.sequence_playing
