@@ -56,6 +56,14 @@ class EmulatorConfig:
     table_to_base: Optional[Any] = None
     plane_z_m: Optional[float] = None
     seed: int = 0
+    #: Gripper position at start: 0 open .. 1 closed (closed: the virtual camera then shows no
+    #: finger outside the gripper body).
+    gripper_position: float = 1.0
+    #: Preloaded entities, each as the Kortex message in protobuf JSON (the field names of the
+    #: API, camelCase or snake_case): ProtectionZone, Sequence, and FullUserProfile.
+    protection_zones: list[dict[str, Any]] = field(default_factory=list)
+    sequences: list[dict[str, Any]] = field(default_factory=list)
+    users: list[dict[str, Any]] = field(default_factory=list)
 
     @classmethod
     def from_file(cls, path: str | Path) -> "EmulatorConfig":
@@ -96,8 +104,15 @@ class EmulatorConfig:
                 raise ValueError(f"{source}: {name} {value} is not a port number")
         if not self.credentials:
             raise ValueError(f"{source}: credentials must name at least one user")
+        for name in ("protection_zones", "sequences", "users"):
+            entries = getattr(self, name)
+            if not isinstance(entries, list) or not all(isinstance(e, dict) for e in entries):
+                raise ValueError(f"{source}: {name} must be a list of mappings (Kortex messages as protobuf JSON)")
+        if not 0.0 <= self.gripper_position <= 1.0:
+            raise ValueError(f"{source}: gripper_position {self.gripper_position} must be in [0, 1] (0 open, 1 closed)")
         if self.table_to_base is not None:
             self.table_frame(source)  # validated by the calibration files' rules
+        self.marker.validate(source)
 
     def table_frame(self, source: str = "config") -> TableFrame:
         """The configured placement of the table (TableFrameError, a ValueError, when unusable)."""
@@ -109,7 +124,6 @@ class EmulatorConfig:
         elif self.plane_z_m is not None:
             raise ValueError(f"{source}: give plane_z_m inside the table_to_base block, not beside it")
         return TableFrame.from_mapping(block, where=f"{source}: table_to_base")
-        self.marker.validate(source)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
