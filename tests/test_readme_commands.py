@@ -52,9 +52,14 @@ def test_readme_has_commands_and_the_two_setup_commands_match_ci() -> None:
 
 @pytest.fixture(scope="module")
 def emulator():
+    """The README's rehearsal emulator: lockstep, its table misplaced as examples/ says, with the
+    calibration marker, on free ports."""
+    from kortex_emulator.config import EmulatorConfig
     from kortex_emulator.emulator import Emulator, loopback_config
 
-    emu = Emulator(loopback_config(lockstep=False)).start()
+    demo = EmulatorConfig.from_file(REPO / "examples" / "emulator_misplaced_table.yaml")
+    emu = Emulator(loopback_config(lockstep=True, marker=demo.marker, table_to_base=demo.table_to_base,
+                                   plane_z_m=demo.plane_z_m)).start()
     yield emu
     emu.stop()
 
@@ -69,6 +74,7 @@ def workdir(tmp_path_factory) -> Path:
 def localised(cmd: str, emu) -> str:
     """The README's emulator addresses, pointed at this test's emulator."""
     cmd = cmd.replace("127.0.0.1:10010", f"127.0.0.1:{emu.scene_port}")
+    cmd = cmd.replace("@127.0.0.1:10000", f"@127.0.0.1:{emu.port}")
     cmd = re.sub(r"kortex://([^@\s]+)@127\.0\.0\.1(?![:\d])", rf"kortex://\1@127.0.0.1:{emu.port}", cmd)
     return cmd
 
@@ -87,11 +93,33 @@ def parse_only(words: list[str]) -> None:
     build_parser().parse_args(words[1:])
 
 
-def run_neucf(words: list[str], cwd: Path) -> subprocess.CompletedProcess:
-    env = {**os.environ, "PYTHONPATH": str(REPO)}
+def env_for(emu) -> dict[str, str]:
+    env = {**os.environ, "PYTHONPATH": str(REPO), "NEUCF_SCENE": f"127.0.0.1:{emu.scene_port}"}
     env.pop("NEUCF_ARM_URL", None)
+    return env
+
+
+def run_neucf(words: list[str], cwd: Path, env: dict[str, str]) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "neucf_hw.cli.main", *words[1:]], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=900, stdin=subprocess.DEVNULL)
+
+
+def run_live(words: list[str], cwd: Path, env: dict[str, str]) -> None:
+    """A command that serves until stopped (the live view): it must come up, and Ctrl-C must end it
+    cleanly (exit 0 or 130, no traceback)."""
+    import time
+
+    proc = subprocess.Popen([sys.executable, "-m", "neucf_hw.cli.main", *words[1:], "--view-port", "0"], cwd=cwd,
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(8.0)
+        assert proc.poll() is None, proc.communicate()
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+        assert proc.returncode in (0, 130) and "Traceback" not in err, err[-2000:]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
 
 
 def run_server(words: list[str], cwd: Path) -> None:
@@ -106,9 +134,11 @@ def run_server(words: list[str], cwd: Path) -> None:
         return port
 
     args = list(words[1:])
-    for flag in ("--port", "--udp-port", "--scene-port"):
+    for flag in ("--port", "--udp-port", "--scene-port"):  # never the README's fixed ports here
         if flag in args:
             args[args.index(flag) + 1] = str(free())
+        else:
+            args += [flag, str(free())]
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     proc = subprocess.Popen([sys.executable, "-m", "kortex_emulator", *args], cwd=cwd, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -133,7 +163,11 @@ def test_readme_command(cmd: str, emulator, workdir: Path) -> None:
         parse_only(words)
         return
     if words[0] == "kortex-emulator":
-        run_server(words, workdir)
+        run_server(words, REPO)
+        return
+    env = env_for(emulator)
+    if words[:2] == ["neucf", "view"] or "--view" in words:
+        run_live(words, workdir, env)
         return
     if words[0] == "python":  # a benchmark or tool: it must exist and explain itself
         script = REPO / words[1]
@@ -143,5 +177,5 @@ def test_readme_command(cmd: str, emulator, workdir: Path) -> None:
         assert proc.returncode == 0, proc.stderr
         return
     assert words[0] == "neucf", f"README command of an unknown kind: {cmd}"
-    proc = run_neucf(words, workdir)
+    proc = run_neucf(words, workdir, env)
     assert proc.returncode == 0, f"{cmd}\n{proc.stdout[-2000:]}\n{proc.stderr[-2000:]}"
