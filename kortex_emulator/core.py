@@ -26,8 +26,6 @@ from typing import Callable, Optional
 
 import numpy as np
 
-import numpy as np
-
 from neucf_hw.kortex.errors import KortexError
 from neucf_hw.kortex.ids import uid
 from neucf_hw.pb import Base_pb2, Common_pb2, Errors_pb2

@@ -143,8 +143,13 @@ def run_server(words: list[str], cwd: Path) -> None:
     proc = subprocess.Popen([sys.executable, "-m", "kortex_emulator", *args], cwd=cwd, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        time.sleep(3.0)
-        assert proc.poll() is None, proc.communicate()[0]
+        seen = []
+        deadline = time.monotonic() + 90
+        for line in proc.stdout:  # up when it says so (its SIGTERM handler is in place by then)
+            seen.append(line)
+            if "Ctrl-C to stop" in line or time.monotonic() > deadline:
+                break
+        assert proc.poll() is None and any("Ctrl-C to stop" in ln for ln in seen), "".join(seen)
         proc.send_signal(signal.SIGTERM)
         out, _ = proc.communicate(timeout=30)
         assert proc.returncode == 0, out

@@ -255,20 +255,6 @@ class VideoFileSource(_Paced, FrameSource):
         self._index += 1
         return Frame(img, self._stamp(k), k)
 
-    def discard_queued(self, limit_s: float = 1.0) -> None:
-        """Grab (without decoding) the driver's queued frames: at least its buffer count, and until a
-        grab has to wait for the next frame."""
-        queued = max(int(self._cap.get(cv2.CAP_PROP_BUFFERSIZE) or 0), 4)
-        period = 1.0 / self.fps if self.fps > 0 else 1.0 / 30.0
-        end, grabbed = time.monotonic() + limit_s, 0
-        while time.monotonic() < end:
-            t0 = time.monotonic()
-            if not self._cap.grab():
-                raise SourceError(f"camera {self.device} returned no frame (unplugged?)")
-            grabbed += 1
-            if grabbed >= queued and time.monotonic() - t0 >= 0.5 * period:
-                return
-
     def close(self) -> None:
         self._cap.release()
 

@@ -24,7 +24,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any, Callable, Optional, TextIO
 
 from ..arm import ArmDriver, ArmError, TableFrame, TableFrameError, load_table_frame, open_arm, parse_arm_url
-from ..geometry import SPEED_LIMIT_M_S, TABLE_SIZE_CM
+from ..geometry import SPEED_LIMIT_M_S
 from ..arm.url import ArmUrl
 
 SQUARE_SIDE_CM = 4.0

@@ -14,7 +14,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from neucf_hw.geometry import BALL_DIAMETER_CM, START_CM, TABLE_SIZE_CM  # noqa: E402
+from neucf_hw.geometry import START_CM, TABLE_SIZE_CM  # noqa: E402
 
 PathLike = Union[str, Path]
 Trajectory = tuple[Sequence[float], Sequence[float], Sequence[float]]  # t, x, y

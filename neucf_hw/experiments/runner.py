@@ -26,7 +26,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Callable, Optional
 
 from ..arm import ArmTimeoutError
-from ..beacons import BeaconKind
 from ..control import EndEffectorState, Pace, Phase, TERMINAL_PHASES, make_controller
 from ..neucf import NeuCFParams
 from .beacon_view import BeaconView

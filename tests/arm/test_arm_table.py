@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 
 from neucf_hw.arm import TableFrame, TableFrameError, load_table_frame
-from neucf_hw.arm.table import START_CM
 
 REPO = __import__("pathlib").Path(__file__).resolve().parents[2]
 

@@ -12,7 +12,6 @@ import time
 import numpy as np
 import pytest
 
-from kortex_emulator.emulator import Emulator, loopback_config
 from neucf_hw.kortex.errors import KortexServerError, KortexSessionError
 from neucf_hw.kortex.ids import BASE
 from neucf_hw.pb import Base_pb2, BaseCyclic_pb2, Common_pb2, ControlConfig_pb2, Errors_pb2
@@ -20,19 +19,6 @@ from neucf_hw.pb import Base_pb2, BaseCyclic_pb2, Common_pb2, ControlConfig_pb2,
 from emu_client import Client, run_until_idle
 
 HOME_DEG = np.array([0.0, 343.96, 75.00, 0.0, 300.01, 0.0])
-
-
-@pytest.fixture
-def emu():
-    with Emulator(loopback_config(scene_port=None)) as e:
-        yield e
-
-
-@pytest.fixture
-def client(emu):
-    c = Client(emu)
-    yield c
-    c.close()
 
 
 def joint_angles(client: Client) -> np.ndarray:

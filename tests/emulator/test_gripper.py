@@ -8,7 +8,6 @@ import math
 import numpy as np
 import pytest
 
-from kortex_emulator.emulator import Emulator, loopback_config
 from kortex_emulator.robot.gripper import RATED_SPEED, finger_gap_cm
 from neucf_hw.kortex.errors import KortexServerError
 from neucf_hw.kortex.ids import uid
@@ -16,19 +15,6 @@ from neucf_hw.pb import Base_pb2, BaseCyclic_pb2, Common_pb2, DeviceConfig_pb2, 
 from neucf_hw.pb import ProductConfiguration_pb2
 
 from emu_client import Client
-
-
-@pytest.fixture
-def emu():
-    with Emulator(loopback_config(scene_port=None)) as e:
-        yield e
-
-
-@pytest.fixture
-def client(emu):
-    c = Client(emu)
-    yield c
-    c.close()
 
 
 def command(mode: int, value: float, duration: int = 0) -> Base_pb2.GripperCommand:

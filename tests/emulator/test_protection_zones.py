@@ -18,19 +18,6 @@ START = np.array([0.30, 0.0, 0.10, 180.0, 0.0, 90.0])  # tool down, room around 
 SPEED_LIMIT = 0.25
 
 
-@pytest.fixture
-def emu():
-    with Emulator(loopback_config(scene_port=None)) as e:
-        yield e
-
-
-@pytest.fixture
-def client(emu):
-    c = Client(emu)
-    yield c
-    c.close()
-
-
 def prism(centre, size=(0.1, 0.1, 0.1), name="box", enabled=True) -> Base_pb2.ProtectionZone:
     zone = Base_pb2.ProtectionZone(name=name, is_enabled=enabled)
     zone.shape.shape_type = Base_pb2.RECTANGULAR_PRISM

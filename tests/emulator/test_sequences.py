@@ -16,19 +16,6 @@ HOME, ZERO = 2, 3  # stored actions
 S = Base_pb2  # event names below: S.SEQUENCE_STARTED, ...
 
 
-@pytest.fixture
-def emu():
-    with Emulator(loopback_config(scene_port=None)) as e:
-        yield e
-
-
-@pytest.fixture
-def client(emu):
-    c = Client(emu)
-    yield c
-    c.close()
-
-
 def stored(identifier: int) -> Base_pb2.Action:
     action = Base_pb2.Action()
     action.execute_action.identifier = identifier

@@ -12,19 +12,6 @@ from neucf_hw.pb import Base_pb2, Common_pb2, Errors_pb2, Session_pb2
 from emu_client import Client
 
 
-@pytest.fixture
-def emu():
-    with Emulator(loopback_config(scene_port=None)) as e:
-        yield e
-
-
-@pytest.fixture
-def client(emu):
-    c = Client(emu)
-    yield c
-    c.close()
-
-
 def full(username: str, password: str = "pwd", **names) -> Base_pb2.FullUserProfile:
     out = Base_pb2.FullUserProfile(password=password)
     out.user_profile.username = username

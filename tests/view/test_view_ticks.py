@@ -2,8 +2,6 @@
 ticks are dropped, cue marks at their history column."""
 from __future__ import annotations
 
-from neucf_hw.control import EndEffectorState
-
 import base64
 
 import numpy as np
