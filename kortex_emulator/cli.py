@@ -67,6 +67,9 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"kortex-emulator: {exc}", file=sys.stderr)
         return 2
+    stop = threading.Event()  # handlers first: a SIGTERM right after "serving" must stop it cleanly
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
     try:
         emulator.start()
     except OSError as exc:
@@ -74,9 +77,6 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     scene = f", scene gRPC on {cfg.host}:{emulator.scene_port}" if emulator.scene_port else ""
     log.info("serving %s%s; Ctrl-C to stop", emulator.url, scene)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
     stop.wait()
     log.info("stopping")
     emulator.stop()
