@@ -31,6 +31,7 @@ class Emulator:
         self.server = KortexServer(EmulatorDispatcher(table, self.core), self.config.host, self.config.port,
                                    self.config.udp_port)
         self._scene_server = None
+        self._scene_servicer = None
         self.scene_port: Optional[int] = None
         self.scene = None
 
@@ -41,8 +42,8 @@ class Emulator:
             from .scene.service import serve_scene
 
             self.scene = self.core.make_scene()
-            self._scene_server, self.scene_port = serve_scene(self.core, self.scene, self.config.host,
-                                                              self.config.scene_port)
+            self._scene_server, self.scene_port, self._scene_servicer = serve_scene(
+                self.core, self.scene, self.config.host, self.config.scene_port)
         log.info("Gen3-lite emulator ready: %s (%s)", self.url, "lockstep" if self.config.lockstep else "real time")
         return self
 
@@ -66,6 +67,7 @@ class Emulator:
     def stop(self) -> None:
         if self._scene_server is not None:
             self._scene_server.stop(grace=0.5).wait(1.0)
+            self._scene_servicer.close()
         self.server.stop()
         self.core.stop()
 

@@ -33,6 +33,7 @@ class Notifier:
         self._lock = threading.Lock()
         self._ids = itertools.count(1)
         self._out: "queue.Queue[Optional[tuple[Connection, bytes]]]" = queue.Queue()
+        self.published = 0  # notifications queued so far (every topic and subscriber)
         self._thread = threading.Thread(target=self._send_loop, name="kortex-notify-out", daemon=True)
         self._thread.start()
 
@@ -69,10 +70,13 @@ class Notifier:
             frame = codec.notification(topic_uid >> 16, topic_uid & 0xFFFF,
                                        sub.conn.state.get("session_id", 0), sub.handle, data)
             self._out.put((sub.conn, frame))
+        with self._lock:
+            self.published += len(subs)
         return len(subs)
 
     def flush(self, timeout: float = 1.0) -> None:
-        """Wait until queued notifications have been handed to the sockets (tests)."""
+        """Wait until queued notifications have been handed to the sockets (tests, and a lockstep
+        Advance before it answers)."""
         done = threading.Event()
         self._out.put((None, done))  # type: ignore[arg-type]
         done.wait(timeout)

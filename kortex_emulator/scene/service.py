@@ -3,10 +3,12 @@ from __future__ import annotations
 
 import logging
 import math
+import threading
 from concurrent import futures
 
 import grpc
 
+from neucf_hw.frame_ring import FrameRing
 from neucf_hw.pb import neucf_scene_pb2 as pb
 from neucf_hw.pb import neucf_scene_pb2_grpc as pb_grpc
 
@@ -16,7 +18,8 @@ log = logging.getLogger(__name__)
 
 _KIND_TO_PB = {"target": pb.TARGET, "stop": pb.STOP}
 _PB_TO_KIND = {v: k for k, v in _KIND_TO_PB.items()}
-_ENCODING = {pb.ENCODING_UNSPECIFIED: "jpeg", pb.JPEG: "jpeg", pb.PNG: "png", pb.RAW_BGR: "raw"}
+_ENCODING = {pb.ENCODING_UNSPECIFIED: "jpeg", pb.JPEG: "jpeg", pb.PNG: "png", pb.RAW_BGR: "raw",
+             pb.SHARED_MEMORY: "shm"}
 
 
 def _beacon_pb(b) -> pb.Beacon:
@@ -27,6 +30,8 @@ class SceneServicer(pb_grpc.SceneServicer):
     def __init__(self, core, scene: SceneModel) -> None:
         self.core = core
         self.scene = scene
+        self._ring = None  # FrameRing, made on the first SHARED_MEMORY request
+        self._ring_lock = threading.Lock()
 
     def _abort(self, context, code, message: str):
         context.abort(code, message)
@@ -41,7 +46,8 @@ class SceneServicer(pb_grpc.SceneServicer):
             z = float(core.arm.tool_pose()[2])
         out = pb.SceneState(time_s=core.arm.time, lockstep=core.config.lockstep, physics_steps=core.clock.steps,
                             end_effector_x_cm=ee[0], end_effector_y_cm=ee[1], end_effector_z_m=z,
-                            table_width_cm=self.scene.table_size_cm[0], table_height_cm=self.scene.table_size_cm[1])
+                            table_width_cm=self.scene.table_size_cm[0], table_height_cm=self.scene.table_size_cm[1],
+                            notifications_published=core.notifier.published)
         out.beacons.extend(_beacon_pb(b) for b in self.scene.beacons())
         return out
 
@@ -78,8 +84,14 @@ class SceneServicer(pb_grpc.SceneServicer):
                         "Advance needs an emulator started with --lockstep (it runs in real time)")
         if not (math.isfinite(request.seconds) and 0 <= request.seconds <= 3600):
             self._abort(context, grpc.StatusCode.INVALID_ARGUMENT, f"seconds {request.seconds} is not in [0, 3600]")
+        published = self.core.notifier.published
         self.core.clock.advance(request.seconds)
-        return self._state()
+        if self.core.notifier.published != published:  # on the wire before the answer (see the proto)
+            self.core.notifier.flush()
+        state = self._state()
+        if request.HasField("frame") and state.time_s >= request.frame_not_before_s:
+            state.frame.CopyFrom(self._frame(request.frame))
+        return state
 
     def GetCameraInfo(self, request, context):
         cam = self.scene.camera
@@ -94,9 +106,27 @@ class SceneServicer(pb_grpc.SceneServicer):
         encoding = _ENCODING.get(request.encoding, "jpeg")
         t = self.core.arm.time
         image = self.scene.render()
-        data = encode_image(image, encoding, request.jpeg_quality or 90)
-        return pb.CameraFrame(width=image.shape[1], height=image.shape[0], encoding=request.encoding or pb.JPEG,
-                              data=data, time_s=t, index=self.scene.frame_index)
+        out = pb.CameraFrame(width=image.shape[1], height=image.shape[0], encoding=request.encoding or pb.JPEG,
+                             time_s=t, index=self.scene.frame_index)
+        if encoding == "shm":
+            path, offset, size = self._shared_ring(image.nbytes).put(image, out.index)
+            out.shared_memory.path, out.shared_memory.offset, out.shared_memory.size = path, offset, size
+        else:
+            out.data = encode_image(image, encoding, request.jpeg_quality or 90)
+        return out
+
+    def _shared_ring(self, nbytes: int) -> FrameRing:
+        with self._ring_lock:
+            if self._ring is None:
+                self._ring = FrameRing(nbytes)
+            return self._ring
+
+    def close(self) -> None:
+        """Remove the shared-memory ring (the service has stopped)."""
+        with self._ring_lock:
+            if self._ring is not None:
+                self._ring.close()
+                self._ring = None
 
     def GetFrame(self, request, context):
         return self._frame(request)
@@ -116,12 +146,13 @@ class SceneServicer(pb_grpc.SceneServicer):
                 clock.advanced.wait(timeout=period)
 
 
-def serve_scene(core, scene: SceneModel, host: str, port: int) -> tuple[grpc.Server, int]:
+def serve_scene(core, scene: SceneModel, host: str, port: int) -> tuple[grpc.Server, int, SceneServicer]:
     server = grpc.server(futures.ThreadPoolExecutor(max_workers=8, thread_name_prefix="scene"))
-    pb_grpc.add_SceneServicer_to_server(SceneServicer(core, scene), server)
+    servicer = SceneServicer(core, scene)
+    pb_grpc.add_SceneServicer_to_server(servicer, server)
     bound = server.add_insecure_port(f"{host}:{port}")
     if bound == 0:
         raise OSError(f"cannot bind the scene service to {host}:{port}")
     server.start()
     log.info("scene service on %s:%d", host, bound)
-    return server, bound
+    return server, bound, servicer

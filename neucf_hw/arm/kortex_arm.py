@@ -474,6 +474,17 @@ class KortexArm(ArmDriver):
     def clear_faults(self) -> None:
         self._call("Base.ClearFaults")
 
+    def catch_up(self, timeout_s: float = 5.0) -> None:
+        """Return once every notification the arm sent before this call has been handled: one round
+        trip on the notifications' connection (they arrive before its answer), then their callbacks.
+        A lockstep world calls it after an advance that produced notifications, so what the arm
+        reported during the advance is known without a wall-clock wait."""
+        self.arm_state()
+        with self._lock:
+            router = self._router
+        if router is not None and not router.notifications_handled(timeout_s):
+            raise ArmTimeoutError(f"notifications not handled within {timeout_s:g} s", sub_code="METHOD_TIMEOUT")
+
     def wait_motion(self, timeout_s: float = 60.0) -> MotionResult:
         handle = self._motion_handle
         if handle is None:

@@ -256,7 +256,7 @@ def _open_file(url: str, path: str, query: str) -> FrameSource:
 
 # -- emulator --------------------------------------------------------------------------------
 
-EMULATOR_FORM = "emulator://HOST:PORT?encoding=jpeg|png|raw&mode=poll|stream&timeout_s=5"
+EMULATOR_FORM = "emulator://HOST:PORT?encoding=jpeg|png|raw|shm&mode=poll|stream&timeout_s=5"
 
 
 def decode_camera_frame(width: int, height: int, encoding: int, data: bytes) -> np.ndarray:
@@ -284,7 +284,7 @@ class EmulatorSource(FrameSource):
 
         from ..pb import neucf_scene_pb2 as pb, neucf_scene_pb2_grpc as pbg
 
-        enc = {"jpeg": pb.JPEG, "png": pb.PNG, "raw": pb.RAW_BGR}
+        enc = {"jpeg": pb.JPEG, "png": pb.PNG, "raw": pb.RAW_BGR, "shm": pb.SHARED_MEMORY}
         if encoding not in enc:
             raise ValueError(f"encoding {encoding!r} in {url!r}; expected {EMULATOR_FORM}")
         if mode not in ("poll", "stream"):
@@ -306,6 +306,12 @@ class EmulatorSource(FrameSource):
         self.principal_point = (info.principal_u, info.principal_v) if info.focal_px else None
         self.camera_height_cm = info.camera_height_cm or None
         self._stream: Any = None
+        self._ring: Any = None  # RingReader, for encoding=shm (an emulator on this host)
+
+    @property
+    def request(self):
+        """The FrameRequest this source sends (also for frames that come with a lockstep Advance)."""
+        return self._request
 
     def calibration(self, name: str = "emulator"):
         """The virtual camera's calibration from its ground-truth corners and full intrinsics
@@ -330,12 +336,36 @@ class EmulatorSource(FrameSource):
             if e.code() == self._grpc.StatusCode.CANCELLED:
                 return None
             raise SourceError(f"emulator frame request failed: {e.code().name} {e.details() or ''}".strip()) from None
-        img = decode_camera_frame(msg.width, msg.height, msg.encoding, msg.data)
+        return self.frame_of(msg)
+
+    def frame_of(self, msg) -> Frame:
+        """A Frame from a neucf.scene.CameraFrame (pixels inline, or in the emulator's shared memory)."""
+        if msg.HasField("shared_memory"):
+            img = self._shared_pixels(msg).reshape(msg.height, msg.width, 3)
+        else:
+            img = decode_camera_frame(msg.width, msg.height, msg.encoding, msg.data)
         return Frame(img, float(msg.time_s), int(msg.index))
+
+    def _shared_pixels(self, msg) -> np.ndarray:
+        from ..frame_ring import RingReader
+
+        slot = msg.shared_memory
+        if slot.size != msg.width * msg.height * 3:
+            raise SourceError(f"shared-memory frame has {slot.size} bytes, expected {msg.width}x{msg.height}x3")
+        self._ring = self._ring or RingReader()
+        try:
+            return self._ring.read(slot.path, slot.offset, slot.size, msg.index)
+        except OSError as e:
+            raise SourceError(f"cannot open the emulator's shared frame memory {slot.path} ({e.strerror}): "
+                              f"encoding=shm needs the emulator on this host; use encoding=raw") from None
+        except LookupError as e:
+            raise SourceError(str(e)) from None
 
     def close(self) -> None:
         if self._stream is not None:
             self._stream.cancel()
+        if self._ring is not None:
+            self._ring.close()
         self._channel.close()
 
 

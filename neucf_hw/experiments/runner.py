@@ -67,8 +67,8 @@ def go_to_start(world: World, start_cm: tuple[float, float], timeout_s: float = 
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         world.wait(0.05)
-        try:  # a short wait: in lockstep nothing happens between two advances but the notification
-            result = arm.wait_motion(timeout_s=0.002)
+        try:  # no wait: a lockstep world's wait() returns with what the arm reported during it
+            result = arm.wait_motion(timeout_s=0.0)
         except ArmTimeoutError:
             continue
         if not result.ok:

@@ -12,7 +12,9 @@ from dataclasses import replace
 from typing import Optional
 
 from ..arm import ArmDriver, open_arm
+from ..arm.monitor import CommandMonitor
 from ..beacons import BeaconState
+from .lockstep import LockstepExchange
 from .scenarios import BeaconEvent
 
 log = logging.getLogger(__name__)
@@ -46,7 +48,7 @@ class World:
 class EmulatorWorld(World):
     """kortex_emulator in lockstep: time advances only when the runner waits."""
 
-    def __init__(self, arm_url: str, scene_target: str, camera_fps: float = 15.0, encoding: str = "raw") -> None:
+    def __init__(self, arm_url: str, scene_target: str, camera_fps: float = 15.0, encoding: str = "auto") -> None:
         import grpc
 
         from ..camera.pipeline import BeaconPipeline
@@ -60,6 +62,8 @@ class EmulatorWorld(World):
         if not state.lockstep:
             raise ValueError("EmulatorWorld needs an emulator started with --lockstep")
         self.camera_fps = camera_fps
+        if encoding == "auto":  # frames through shared memory when the emulator is on this host
+            encoding = "shm" if scene_target.rsplit(":", 1)[0] in ("127.0.0.1", "localhost") else "raw"
         self.source = open_source(f"emulator://{scene_target}?encoding={encoding}")
         self.calib = self.source.calibration()  # the operator's calibration step, done exactly
         self._pipeline_cls = BeaconPipeline
@@ -67,23 +71,29 @@ class EmulatorWorld(World):
         # lockstep: emulated time stands still between the runner's steps, however long the host
         # takes, so the driver's wall-clock watchdog must not stop the arm in between
         self.arm = open_arm(arm_url + ("&" if "?" in arm_url else "?") + f"watchdog_ms={LOCKSTEP_WATCHDOG_MS}")
+        # the command monitor's elapsed time between commands is the arm's (emulator) time, not the
+        # host's, so how loaded the host is cannot change what is sent
+        self.arm.monitor = CommandMonitor(self.arm.monitor.accel_cm_s2, clock=self.now)
         self._last_frame_t = -1e9
         self._states: list[BeaconState] = []
         self._time = state.time_s  # emulator time moves only in wait(), so it is known here
+        self._lockstep = LockstepExchange(self, state)
 
     def now(self) -> float:
         return self._time
 
     def wait(self, seconds: float) -> None:
-        self._time = self.scene.Advance(self._pb.AdvanceRequest(seconds=seconds), timeout=60.0).time_s
+        self._time = self._lockstep.advance(seconds)
 
     def reset(self) -> None:
         self.scene.ClearBeacons(self._pb.Empty(), timeout=5.0)
         self.pipeline = self._pipeline_cls(self.calib)
         self._last_frame_t = -1e9
         self._states = []
+        self._lockstep.reset()
 
     def apply(self, event: BeaconEvent) -> None:
+        self._lockstep.scene_changed()
         pb = self._pb
         if event.action == "place":
             kind = pb.TARGET if event.kind.value == "target" else pb.STOP
@@ -100,8 +110,9 @@ class EmulatorWorld(World):
     def beacons(self) -> list[BeaconState]:
         """The tracker's states; a new frame is taken once per camera period of emulator time."""
         t = self.now()
+        self._lockstep.camera_in_use()
         if t - self._last_frame_t >= 1.0 / self.camera_fps - 1e-9:
-            frame = self.source.read()
+            frame = self._lockstep.frame_at(t) or self.source.read()
             if frame is not None:
                 self._states = self.pipeline.process(frame).beacons
                 self._last_frame_t = frame.t

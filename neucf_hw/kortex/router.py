@@ -122,6 +122,12 @@ class Router:
         with self._lock:
             self._subscriptions.pop((service_id, handle_id & 0xFFFF), None)
 
+    def notifications_handled(self, timeout: float) -> bool:
+        """Wait until the callbacks of every notification received so far have run."""
+        done = threading.Event()
+        self._notify_queue.put((lambda _payload: done.set(), b""))
+        return done.wait(timeout)
+
     def _notify_loop(self) -> None:
         while True:
             item = self._notify_queue.get()
