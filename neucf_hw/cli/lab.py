@@ -25,6 +25,19 @@ def add_world_arguments(sp: argparse.ArgumentParser) -> None:
     sp.add_argument("--calib", help="calibration file with an arm (calib/lab.yaml)")
     sp.add_argument("--no-progress", action="store_true", help="no progress bar")
     sp.add_argument("--setups", help="only these setup names, comma-separated (e.g. A,B)")
+    sp.add_argument("--jobs", type=_jobs, default=None,
+                    help="worker processes, each with its own embedded emulator (default: the machine's cores; "
+                         "a real arm runs one trial at a time)")
+
+
+def _jobs(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
 
 
 def prepare_output(args) -> Path:
@@ -72,7 +85,7 @@ def ask_operator() -> None:
 @contextlib.contextmanager
 def open_world(args, say: Callable[[str], None]) -> Iterator[object]:
     """An embedded lockstep emulator (default) or the lab (an arm URL with --camera and --calib)."""
-    from ..experiments.world import EmulatorWorld, LabWorld
+    from ..experiments.world import LabWorld
 
     if args.arm:
         from ..arm import check_arm_url
@@ -87,14 +100,7 @@ def open_world(args, say: Callable[[str], None]) -> Iterator[object]:
         finally:
             world.close()
         return
-    from kortex_emulator.config import CameraConfig
-    from kortex_emulator.emulator import Emulator, loopback_config
+    from ..experiments.embedded import embedded_world
 
-    # a 960x540 virtual camera keeps batches fast; detection is the same code at any size
-    cfg = loopback_config(camera=CameraConfig(width=960, height=540, fps=15.0))
-    with Emulator(cfg) as emu:
-        world = EmulatorWorld(emu.url, f"127.0.0.1:{emu.scene_port}", camera_fps=15.0)
-        try:
-            yield world
-        finally:
-            world.close()
+    with embedded_world() as world:
+        yield world

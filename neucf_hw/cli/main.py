@@ -73,18 +73,24 @@ def _plan(args, default_scenarios: str):
 
 
 def cmd_experiments(args, default_scenarios: str) -> int:
+    from ..experiments.parallel import default_jobs, run_parallel
     from ..experiments.report import tables_markdown
     from ..experiments.runner import run_experiments
 
     plan = _plan(args, default_scenarios)
+    if args.arm and (args.jobs or 1) > 1:
+        raise CliError("--jobs runs several embedded emulators; with a real arm, trials run one at a time", 2)
     out = prepare_output(args)
     t0 = time.perf_counter()
     with _log_to_folder(out), progress_bar(plan.trials(), not args.no_progress) as (step, say):
-        with open_world(args, say) as world:
-            try:
-                records = run_experiments(world, plan, out, progress=step, plots=args.plots)
-            except KeyboardInterrupt:
-                raise CliError(f"interrupted: the completed runs are kept in {out}", 130) from None
+        try:
+            if args.arm:
+                with open_world(args, say) as world:
+                    records = run_experiments(world, plan, out, progress=step, plots=args.plots)
+            else:  # embedded emulators, one per worker process
+                records = run_parallel(plan, out, args.jobs or default_jobs(), progress=step, plots=args.plots)
+        except KeyboardInterrupt:
+            raise CliError(f"interrupted: the completed runs are kept in {out}", 130) from None
     wall = time.perf_counter() - t0
     print(tables_markdown(records))
     print()
