@@ -209,6 +209,8 @@ class Renderer:
         self.gain = (1.0 + options.gradient * ((uu / w - 0.5) * math.cos(a) + (vv / h - 0.5) * math.sin(a))
                      ).astype(np.float32)
         self.background = self._background()
+        self._balls_key: tuple[Ball, ...] | None = None  # see _with_balls
+        self._balls_img, self._balls_centres = self.background, []
         self._noise_pos = self._noise_neg = None
         if options.noise_sigma > 0:
             pad = 32
@@ -333,14 +335,22 @@ class Renderer:
         cv2.line(img, tuple(map(int, p[0])), tuple(map(int, p[1])), col, width, cv2.LINE_AA, shift=4)
         cv2.circle(img, tuple(map(int, p[1])), int(round(0.6 * width * 16)), col, -1, cv2.LINE_AA, shift=4)
 
+    def _with_balls(self, balls: tuple[Ball, ...]) -> tuple[np.ndarray, list[np.ndarray]]:
+        """A copy of the background with the balls and their shadows, and the balls' centre pixels.
+        The balls stay put between scene changes, so the last composite is kept and copied (the
+        same pixels as drawing them again); only the arm and the noise are drawn every frame."""
+        if self._balls_key != balls:
+            img = self.background.copy()
+            if self.options.shadows:
+                for b in balls:
+                    self._shadow(img, b)
+            self._balls_img, self._balls_centres, self._balls_key = img, [self._ball(img, b) for b in balls], balls
+        return self._balls_img.copy(), [c.copy() for c in self._balls_centres]
+
     def render(self, scene: Scene = Scene()) -> Rendered:
         if tuple(map(float, scene.table_size_cm)) != self.table_size_cm:
             raise ValueError(f"scene table {scene.table_size_cm} != renderer table {self.table_size_cm}")
-        img = self.background.copy()
-        if self.options.shadows:
-            for b in scene.beacons:
-                self._shadow(img, b)
-        centres = [self._ball(img, b) for b in scene.beacons]
+        img, centres = self._with_balls(tuple(scene.beacons))
         self._arm(img, scene)
         if self._noise_pos is not None:
             h, w = self.camera.height, self.camera.width
