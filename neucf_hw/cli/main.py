@@ -4,6 +4,7 @@
     neucf experiments [--scenario static_1,stop,...] [--repeats N] [--out DIR]
     neucf calibrate / detect / camera serve     (camera tools)
     neucf bringup --arm URL ...    the lab checklist for a real arm
+    neucf sweep GRID.yaml          NeuCF parameter sweeps on Ray (local, or --address a cluster)
     neucf emulator ...             same as kortex-emulator
 
 Errors are one line on stderr: exit 2 for bad input (arguments, files, an output folder that
@@ -126,8 +127,11 @@ def build_parser() -> argparse.ArgumentParser:
     from ..camera.cli import add_arguments as camera_arguments
     from .bringup import add_arguments as bringup_arguments
 
+    from .sweep import add_arguments as sweep_arguments
+
     camera_arguments(sub)
     bringup_arguments(sub)
+    sweep_arguments(sub)
     emu = sub.add_parser("emulator", help="run the Gen3-lite emulator (same as kortex-emulator)", add_help=False)
     emu.add_argument("rest", nargs=argparse.REMAINDER)
     for sp in sub.choices.values():  # --log-level also after the sub-command

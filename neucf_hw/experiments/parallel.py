@@ -58,14 +58,17 @@ class CellTask:
     repeat: int
     controllers: tuple[str, ...]
     params: Optional[NeuCFParams] = None
+    param_set: int = 0  # a sweep's parameter set (1, 2, ...); 0: the plan's own parameters
 
     @property
     def label(self) -> str:
-        return f"{self.scenario.name}/{self.setup} r{self.repeat}"
+        where = f"{self.scenario.name}/{self.setup} r{self.repeat}"
+        return f"set {self.param_set} {where}" if self.param_set else where
 
 
-def cell_tasks(plan: ExperimentPlan, params: Optional[NeuCFParams] = None, start: int = 0) -> list[CellTask]:
-    return [CellTask(start + i, sc, su.name, r, tuple(plan.controllers), params)
+def cell_tasks(plan: ExperimentPlan, params: Optional[NeuCFParams] = None, start: int = 0,
+               param_set: int = 0) -> list[CellTask]:
+    return [CellTask(start + i, sc, su.name, r, tuple(plan.controllers), params, param_set)
             for i, (sc, su, r) in enumerate(plan.cells())]
 
 
@@ -248,11 +251,12 @@ class CellPool:
 
 
 class PlanOrder:
-    """Runs of completed cells handed on (to a ResultsStore) in the plan's order; a lost cell's
-    partial runs are dropped; ``flush`` hands on every completed cell (after an interruption)."""
+    """Runs of completed cells handed on (to a store) in the plan's order; a lost cell's partial
+    runs are dropped; ``flush`` hands on every completed cell (after an interruption)."""
 
-    def __init__(self, tasks: list[CellTask], keep: Callable[[TrialResult], object]) -> None:
+    def __init__(self, tasks: list[CellTask], keep: Callable[[CellTask, TrialResult], object]) -> None:
         self._keep = keep
+        self._tasks = {t.index: t for t in tasks}
         self._order = [t.index for t in tasks]
         self._runs: dict[int, list[TrialResult]] = {t.index: [] for t in tasks}
         self._done: set[int] = set()
@@ -280,7 +284,7 @@ class PlanOrder:
 
     def _hand_on(self, index: int) -> None:
         for result in self._runs.pop(index, []):
-            self._keep(result)
+            self._keep(self._tasks[index], result)
 
 
 def run_cells(tasks: list[CellTask], jobs: int, order: PlanOrder,
@@ -332,7 +336,7 @@ def run_parallel(plan: ExperimentPlan, out_dir: Path, jobs: int, progress: Optio
     written at the end, or from what was kept when interrupted."""
     store = ResultsStore(out_dir)
     tasks = cell_tasks(plan, neucf_params)
-    order = PlanOrder(tasks, store.add)
+    order = PlanOrder(tasks, lambda _task, result: store.add(result))
     try:
         run_cells(tasks, jobs, order, progress)
     finally:

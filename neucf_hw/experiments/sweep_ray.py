@@ -1,0 +1,173 @@
+"""A sweep's cells on Ray: one actor per worker slot, each running its cells on its own embedded
+emulator (a fresh one per cell, on the actor's machine's loopback ports).
+
+Ray starts locally by default, or joins an existing cluster (``address``: "auto", or HEAD:6379).
+Every node needs neucf-hw installed (``pip install "neucf-hw[sweep]"``), the same version.
+
+Failures are never dropped: a cell whose code raised is reported and tried once more, then kept in
+the results as failed; a worker that vanished (killed, its node lost) is reported, replaced, and
+its cell run again from the start (its partial runs, if any, never reached the driver).
+"""
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import socket
+from collections import Counter, deque
+from typing import Callable, Iterator, Optional
+
+from .parallel import SINGLE_THREAD_ENV, CellTask, PlanOrder, run_task
+from .records import TrialResult
+
+log = logging.getLogger(__name__)
+
+TASK_ATTEMPTS = 2  # a cell that raised is tried this many times
+LOST_ATTEMPTS = 3  # a cell whose worker vanished is run at most this many times
+START_TIMEOUT_S = 300.0
+
+
+class EmulatorWorker:
+    """The actor: runs cells (``run``) and says where it runs (``identity``)."""
+
+    def __init__(self) -> None:
+        logging.basicConfig(level=logging.WARNING)
+
+    def identity(self) -> tuple[int, str]:
+        return os.getpid(), socket.gethostname()
+
+    def run(self, task: CellTask) -> list[TrialResult]:
+        runs: list[TrialResult] = []
+        run_task(task, runs.append)
+        return runs
+
+
+@contextlib.contextmanager
+def ray_session(address: Optional[str], workers: Optional[int]) -> Iterator[int]:
+    """Ray for the sweep (a session already open in this process is used as it is); yields the
+    number of worker slots: ``workers``, or the cluster's CPUs."""
+    import ray
+
+    started = not ray.is_initialized()
+    if started:
+        local = {} if address else {"num_cpus": workers or os.cpu_count() or 1}
+        ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False, **local)
+    try:
+        yield workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
+    finally:
+        if started:
+            ray.shutdown()
+
+
+class _Actors:
+    """The live actors: make one (waiting until it runs), kill them all."""
+
+    def __init__(self) -> None:
+        import ray
+
+        self._ray = ray
+        self._cls = ray.remote(num_cpus=1, max_restarts=0, max_task_retries=0)(EmulatorWorker)
+        self.all: list = []
+
+    def spawn(self) -> tuple[object, tuple[int, str]]:
+        actor = self._cls.options(runtime_env={"env_vars": dict(SINGLE_THREAD_ENV)}).remote()
+        self.all.append(actor)
+        where = self._ray.get(actor.identity.remote(), timeout=START_TIMEOUT_S)
+        return actor, where
+
+    def kill_all(self) -> None:
+        for actor in self.all:
+            with contextlib.suppress(Exception):
+                self._ray.kill(actor)
+        self.all.clear()
+
+
+def run_on_ray(tasks: list[CellTask], workers: int, order: PlanOrder, store,
+               progress: Optional[Callable[[str], None]] = None,
+               on_dispatch: Optional[Callable[[CellTask, tuple[int, str]], None]] = None) -> None:
+    """Every cell on ``workers`` actors; runs go to ``order`` (plan order), failures and lost
+    workers to ``store`` (``fail``, ``lose``). ``on_dispatch(task, (pid, host))`` as a cell starts."""
+    import ray
+
+    actors, pending = _Actors(), deque(tasks)
+    attempts: Counter = Counter()
+    idle = [actors.spawn() for _ in range(min(workers, len(tasks)))]
+    inflight: dict = {}
+    try:
+        while pending or inflight:
+            while idle and pending:
+                actor, where = idle.pop()
+                task = pending.popleft()
+                inflight[actor.run.remote(task)] = (actor, where, task)
+                if on_dispatch:
+                    on_dispatch(task, where)
+            ready, _ = ray.wait(list(inflight), num_returns=1, timeout=1.0)
+            for ref in ready:
+                actor, where, task = inflight.pop(ref)
+                outcome = _collect(ray, ref, task, where, order, store, attempts, progress)
+                if outcome.startswith("lost"):  # that actor is gone: a new one takes its place
+                    with contextlib.suppress(Exception):
+                        ray.kill(actor)
+                    idle.append(actors.spawn())
+                else:
+                    idle.append((actor, where))
+                if outcome in ("lost", "retry"):
+                    pending.appendleft(task)
+    finally:
+        actors.kill_all()
+
+
+def _collect(ray, ref, task: CellTask, where: tuple[int, str], order: PlanOrder, store, attempts: Counter,
+             progress) -> str:
+    """One finished cell: "ok"; "retry" (it raised) or "failed" (it raised too often); "lost" (its
+    worker vanished: run it again) or "lost-failed" (that happened too often)."""
+    worker = f"pid {where[0]} on {where[1]}"
+    try:
+        runs = ray.get(ref)
+    except ray.exceptions.RayTaskError as exc:
+        attempts[task.index] += 1
+        error = str(exc.cause) if getattr(exc, "cause", None) is not None else str(exc).splitlines()[0]
+        log.warning("cell %s failed on worker %s: %s", task.label, worker, error)
+        return _give_up(task, f"failed {attempts[task.index]} times: {error}", order, store) \
+            if attempts[task.index] >= TASK_ATTEMPTS else "retry"
+    except ray.exceptions.RayError as exc:
+        attempts[task.index] += 1
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        log.warning("worker %s was lost while running %s (%s): its cell runs again", worker, task.label, reason)
+        store.lose(task, worker, reason)
+        if attempts[task.index] >= LOST_ATTEMPTS:
+            _give_up(task, f"its worker was lost {attempts[task.index]} times", order, store)
+            return "lost-failed"
+        return "lost"
+    for result in runs:
+        order.run(task, result)
+        if progress:
+            progress(f"{task.label} {result.controller}")
+    order.done(task)
+    return "ok"
+
+
+def _give_up(task: CellTask, why: str, order: PlanOrder, store) -> str:
+    log.error("cell %s %s: kept as failed", task.label, why)
+    store.fail(task, why)
+    order.lost(task)
+    order.done(task)
+    return "failed"
+
+
+def run_sweep(spec, out_dir, grid_file: str, address: Optional[str] = None, workers: Optional[int] = None,
+              progress: Optional[Callable[[str], None]] = None,
+              on_dispatch: Optional[Callable[[CellTask, tuple[int, str]], None]] = None):
+    """The whole sweep into ``out_dir`` (sweep.SweepStore); also after Ctrl-C, from what was kept."""
+    from .sweep import SweepStore, sweep_tasks
+
+    tasks = sweep_tasks(spec)
+    store = SweepStore(out_dir, spec, grid_file)
+    order = PlanOrder(tasks, lambda task, result: store.add(result, task))
+    try:
+        with ray_session(address, workers) as slots:
+            run_on_ray(tasks, slots, order, store, progress, on_dispatch)
+    finally:
+        order.flush()
+        store.finish()
+    return store
