@@ -23,6 +23,7 @@ import dataclasses
 import difflib
 import itertools
 import math
+import types
 import typing
 from dataclasses import dataclass
 from pathlib import Path
@@ -59,9 +60,11 @@ def parameter_names(cls=NeuCFParams, prefix: str = "") -> list[str]:
 
 def _scalar_kind(hint) -> Optional[tuple[type, bool]]:
     """(float|int|bool, None allowed) for a scalar field, else None."""
-    args = typing.get_args(hint)
-    optional = type(None) in args
-    base = next((a for a in args if a is not type(None)), None) if args else hint
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(hint) if a is not type(None)]
+        base, optional = (args[0] if len(args) == 1 else None), True
+    else:
+        base, optional = hint, False
     return (base, optional) if base in (float, int, bool) else None
 
 
