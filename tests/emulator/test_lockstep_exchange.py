@@ -1,0 +1,118 @@
+"""One scene exchange per control period (issue 13): an Advance brings the camera frame when due,
+frames through shared memory on loopback, and what the arm reported during an advance is known
+when the world's wait() returns (no wall-clock wait)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from kortex_emulator.config import CameraConfig
+from kortex_emulator.emulator import Emulator, loopback_config
+from neucf_hw.camera.sources import SourceError, open_source
+from neucf_hw.experiments.scenarios import BeaconEvent
+from neucf_hw.experiments.world import EmulatorWorld
+from neucf_hw.beacons import BeaconKind
+from neucf_hw.frame_ring import FrameRing, RingReader
+from neucf_hw.pb import neucf_scene_pb2 as pb
+
+
+@pytest.fixture
+def emu():
+    cam = CameraConfig(width=320, height=180, fps=15.0, noise_sigma=0.0)  # no noise: renders compare exactly
+    with Emulator(loopback_config(camera=cam)) as e:
+        yield e
+
+
+@pytest.fixture
+def world(emu):
+    w = EmulatorWorld(emu.url, f"127.0.0.1:{emu.scene_port}", camera_fps=15.0)
+    yield w
+    w.close()
+
+
+def test_shared_memory_frames_equal_raw_frames(emu, world) -> None:
+    raw = open_source(f"emulator://127.0.0.1:{emu.scene_port}?encoding=raw")
+    try:
+        emu.scene.place("target", 20.0, 30.0)
+        a, b = world.source.read(), raw.read()
+        assert world.source.request.encoding == pb.SHARED_MEMORY
+        assert a.image.shape == (180, 320, 3) and np.array_equal(a.image, b.image) and a.index + 1 == b.index
+    finally:
+        raw.close()
+
+
+def test_an_advance_brings_the_frame_when_due_and_a_scene_change_drops_it(emu, world) -> None:
+    world.reset()
+    world.beacons()  # the runner looks: from now on frames come with advances
+    renders = emu.scene.frame_index
+    world.wait(0.025)  # not a camera period yet (1/15 s): no frame rendered
+    assert emu.scene.frame_index == renders
+    world.wait(0.05)
+    assert emu.scene.frame_index == renders + 1
+    t = world.now()
+    assert world._lockstep.frame_at(t) is not None  # rendered at the instant the runner looks
+    world.wait(0.075)
+    world.apply(BeaconEvent(0.0, "place", 7, BeaconKind.TARGET, (25.0, 30.0)))  # after the frame, same instant
+    before = emu.scene.frame_index
+    states = world.beacons()
+    assert emu.scene.frame_index == before + 1  # taken afresh: the frame must show the new ball
+    assert [round(b.table_cm[0]) for b in states] == [25]
+
+
+def test_a_motion_end_during_an_advance_is_known_when_wait_returns(emu, monkeypatch) -> None:
+    """In every advance: the driver has the motion's end exactly when the emulator has ended it,
+    even when its notification callbacks are slow (a loaded machine)."""
+    import time
+
+    from neucf_hw.arm import ArmTimeoutError
+    from neucf_hw.arm.kortex_arm import KortexArm
+
+    handle = KortexArm._on_action
+    monkeypatch.setattr(KortexArm, "_on_action", lambda self, payload: (time.sleep(0.03), handle(self, payload)))
+    world = EmulatorWorld(emu.url, f"127.0.0.1:{emu.scene_port}", camera_fps=15.0)
+    try:
+        arm = world.arm
+        x, y = arm.position_cm()
+        arm.move_to(x + 3.0, y + 3.0, speed_cm_s=10.0, wait=False)
+        for _ in range(200):
+            world.wait(0.05)
+            ended = not emu.core.arm.busy
+            try:
+                result = arm.wait_motion(timeout_s=0.0)  # no wall-clock wait
+            except ArmTimeoutError:
+                assert not ended, "the emulator ended the motion but the driver did not know yet"
+                continue
+            assert ended and result.ok
+            return
+        pytest.fail("the reach never ended")
+    finally:
+        world.close()
+
+
+def test_the_ring_refuses_a_frame_that_was_overwritten(tmp_path) -> None:
+    ring = FrameRing(12, slots=2, folder=tmp_path)
+    reader = RingReader()
+    try:
+        first = ring.put(np.arange(12, dtype=np.uint8), index=1)
+        assert list(reader.read(*first, index=1)) == list(range(12))
+        ring.put(np.zeros(12, np.uint8), index=2)
+        ring.put(np.ones(12, np.uint8), index=3)  # two slots: frame 3 took frame 1's
+        with pytest.raises(LookupError, match="overwritten"):
+            reader.read(*first, index=1)
+        with pytest.raises(ValueError):
+            ring.put(np.zeros(5, np.uint8), index=4)
+    finally:
+        reader.close()
+        ring.close()
+    assert not list(tmp_path.iterdir())  # the file is removed
+
+
+def test_shared_memory_from_another_host_is_a_clear_error(emu) -> None:
+    src = open_source(f"emulator://127.0.0.1:{emu.scene_port}?encoding=shm")
+    try:
+        msg = pb.CameraFrame(width=2, height=1, encoding=pb.SHARED_MEMORY, index=1)
+        msg.shared_memory.path, msg.shared_memory.size = "/nonexistent/neucf-frames-1-x", 6
+        with pytest.raises(SourceError, match="needs the emulator on this host"):
+            src.frame_of(msg)
+    finally:
+        src.close()
