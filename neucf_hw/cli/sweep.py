@@ -67,14 +67,14 @@ def _output(args) -> Path:
 
 
 def _summary(store) -> None:
-    from ..experiments.sweep import _describe, _mean_sd
+    from ..experiments.sweep import describe_set, mean_sd
 
     spec = store.spec
     for set_no, overrides in enumerate(spec.sets, start=1):
-        print(f"set {set_no} ({_describe(overrides)}):")
+        print(f"set {set_no} ({describe_set(overrides)}):")
         for ctrl in spec.controllers:
             recs = [r for r in store.records if r["param_set"] == set_no and r["controller"] == ctrl]
-            cells = ", ".join(f"{m} {_mean_sd([r.get(m) for r in recs])[0]:.4g}" for m in spec.metrics)
+            cells = ", ".join(f"{m} {mean_sd([r.get(m) for r in recs])[0]:.4g}" for m in spec.metrics)
             print(f"  {ctrl:<11} {len(recs)} runs: {cells}")
 
 

@@ -108,18 +108,18 @@ class SweepStore:
             recs = [r for r in self.records if r["param_set"] == set_no]
             if recs:
                 write_tables(recs, self.out_dir / "sets" / f"p{set_no}")
-                sections.append(f"## Parameter set {set_no}: {_describe(overrides)}\n\n{tables_markdown(recs)}")
+                sections.append(f"## Parameter set {set_no}: {describe_set(overrides)}\n\n{tables_markdown(recs)}")
         write_atomic(self.out_dir / "tables.md", "\n\n".join(sections) + "\n")
         written = [self.out_dir / "sweep.json", self.out_dir / "tables.md"]
         plot = plot_metrics(self.records, self.spec, self.out_dir / "plots" / "sweep_metrics.png")
         return written + ([plot] if plot else [])
 
 
-def _describe(overrides: dict[str, Any]) -> str:
+def describe_set(overrides: dict[str, Any]) -> str:
     return ", ".join(f"{k} = {v}" for k, v in overrides.items()) or "defaults"
 
 
-def _mean_sd(values: Sequence[float]) -> tuple[float, float]:
+def mean_sd(values: Sequence[float]) -> tuple[float, float]:
     vals = [v for v in values if v is not None and math.isfinite(v)]
     if not vals:
         return math.nan, math.nan
@@ -141,7 +141,7 @@ def plot_metrics(records: list[dict], spec: SweepSpec, path: Path) -> Optional[P
         for row, metric in enumerate(spec.metrics):
             ax = axes[row][col]
             for ctrl in spec.controllers:
-                stats = [_mean_sd([r.get(metric) for r in records
+                stats = [mean_sd([r.get(metric) for r in records
                                    if r["controller"] == ctrl and r["params"].get(name) == v]) for v in values]
                 ax.errorbar(values, [s[0] for s in stats], yerr=[s[1] for s in stats], marker="o", capsize=3,
                             label=ctrl)
