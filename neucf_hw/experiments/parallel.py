@@ -145,6 +145,28 @@ def _spawning() -> Iterator[None]:
                 os.environ[k] = v
 
 
+@contextlib.contextmanager
+def deferred_interrupt() -> Iterator[Callable[[], None]]:
+    """Ctrl-C only sets a flag; the returned ``check`` raises KeyboardInterrupt at a loop's safe
+    points, so an interruption never lands half way through keeping a cell's runs."""
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.getsignal(signal.SIGINT) if main else None
+    if not main or previous in (signal.SIG_IGN, None):
+        yield lambda: None
+        return
+    requested: list[int] = []
+    signal.signal(signal.SIGINT, lambda signum, frame: requested.append(signum))
+
+    def check() -> None:
+        if requested:
+            raise KeyboardInterrupt
+
+    try:
+        yield check
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 class _Worker:
     def __init__(self, ctx, worker_id: int, outbox, log_level: int) -> None:
         self.id = worker_id
@@ -291,12 +313,18 @@ def run_cells(tasks: list[CellTask], jobs: int, order: PlanOrder,
               progress: Optional[Callable[[str], None]] = None) -> None:
     """Every cell on ``jobs`` workers. The first cell error stops the set and is raised; a lost
     worker's cell runs again (at most MAX_RERUNS times); KeyboardInterrupt stops every worker."""
+    with deferred_interrupt() as check:
+        _run_cells(tasks, jobs, order, progress, check)
+
+
+def _run_cells(tasks: list[CellTask], jobs: int, order: PlanOrder, progress, check: Callable[[], None]) -> None:
     pending, reruns, reported = deque(tasks), Counter(), Counter()
     pool = CellPool(max(1, min(jobs, len(tasks))))
     finished = False
     try:
         remaining = len(tasks)
         while remaining:
+            check()
             for worker in pool.idle():
                 if pending:
                     pool.assign(worker, pending.popleft())

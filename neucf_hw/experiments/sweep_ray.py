@@ -14,10 +14,11 @@ import contextlib
 import logging
 import os
 import socket
+import time
 from collections import Counter, deque
 from typing import Callable, Iterator, Optional
 
-from .parallel import SINGLE_THREAD_ENV, CellTask, PlanOrder, run_task
+from .parallel import SINGLE_THREAD_ENV, CellTask, PlanOrder, deferred_interrupt, run_task
 from .records import TrialResult
 
 log = logging.getLogger(__name__)
@@ -60,20 +61,28 @@ def ray_session(address: Optional[str], workers: Optional[int]) -> Iterator[int]
 
 
 class _Actors:
-    """The live actors: make one (waiting until it runs), kill them all."""
+    """The live actors: make some (waiting until they run), kill them all."""
 
-    def __init__(self) -> None:
+    def __init__(self, check: Callable[[], None]) -> None:
         import ray
 
-        self._ray = ray
+        self._ray, self._check = ray, check
         self._cls = ray.remote(num_cpus=1, max_restarts=0, max_task_retries=0)(EmulatorWorker)
         self.all: list = []
 
-    def spawn(self) -> tuple[object, tuple[int, str]]:
-        actor = self._cls.options(runtime_env={"env_vars": dict(SINGLE_THREAD_ENV)}).remote()
-        self.all.append(actor)
-        where = self._ray.get(actor.identity.remote(), timeout=START_TIMEOUT_S)
-        return actor, where
+    def spawn(self, n: int) -> list[tuple[object, tuple[int, str]]]:
+        """``n`` new actors with where each runs (pid, host)."""
+        ray = self._ray
+        new = [self._cls.options(runtime_env={"env_vars": dict(SINGLE_THREAD_ENV)}).remote() for _ in range(n)]
+        self.all += new
+        refs = [a.identity.remote() for a in new]
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while len(ray.wait(refs, num_returns=len(refs), timeout=1.0)[0]) < len(refs):
+            self._check()
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"Ray did not start {n} worker(s) within {START_TIMEOUT_S:.0f} s "
+                                   f"(the cluster's CPUs: {ray.cluster_resources().get('CPU', 0):g})")
+        return list(zip(new, ray.get(refs)))
 
     def kill_all(self) -> None:
         for actor in self.all:
@@ -87,14 +96,20 @@ def run_on_ray(tasks: list[CellTask], workers: int, order: PlanOrder, store,
                on_dispatch: Optional[Callable[[CellTask, tuple[int, str]], None]] = None) -> None:
     """Every cell on ``workers`` actors; runs go to ``order`` (plan order), failures and lost
     workers to ``store`` (``fail``, ``lose``). ``on_dispatch(task, (pid, host))`` as a cell starts."""
+    with deferred_interrupt() as check:
+        _run_on_ray(tasks, workers, order, store, progress, on_dispatch, check)
+
+
+def _run_on_ray(tasks, workers: int, order: PlanOrder, store, progress, on_dispatch, check) -> None:
     import ray
 
-    actors, pending = _Actors(), deque(tasks)
+    actors, pending = _Actors(check), deque(tasks)
     attempts: Counter = Counter()
-    idle = [actors.spawn() for _ in range(min(workers, len(tasks)))]
     inflight: dict = {}
     try:
+        idle = actors.spawn(min(workers, len(tasks)))
         while pending or inflight:
+            check()
             while idle and pending:
                 actor, where = idle.pop()
                 task = pending.popleft()
@@ -102,13 +117,14 @@ def run_on_ray(tasks: list[CellTask], workers: int, order: PlanOrder, store,
                 if on_dispatch:
                     on_dispatch(task, where)
             ready, _ = ray.wait(list(inflight), num_returns=1, timeout=1.0)
+            check()  # before taking a worker that the same Ctrl-C stopped for lost
             for ref in ready:
                 actor, where, task = inflight.pop(ref)
                 outcome = _collect(ray, ref, task, where, order, store, attempts, progress)
                 if outcome.startswith("lost"):  # that actor is gone: a new one takes its place
                     with contextlib.suppress(Exception):
                         ray.kill(actor)
-                    idle.append(actors.spawn())
+                    idle += actors.spawn(1)
                 else:
                     idle.append((actor, where))
                 if outcome in ("lost", "retry"):
