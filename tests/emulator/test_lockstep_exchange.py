@@ -36,6 +36,7 @@ def test_shared_memory_frames_equal_raw_frames(emu, world) -> None:
         emu.scene.place("target", 20.0, 30.0)
         a, b = world.source.read(), raw.read()
         assert world.source.request.encoding == pb.SHARED_MEMORY
+        assert world.arm.cyclic_transport == "udp"  # feedback over BaseCyclic/UDP, as on the real arm
         assert a.image.shape == (180, 320, 3) and np.array_equal(a.image, b.image) and a.index + 1 == b.index
     finally:
         raw.close()
