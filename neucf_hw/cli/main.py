@@ -5,6 +5,7 @@
     neucf calibrate / detect / camera serve     (camera tools)
     neucf bringup --arm URL ...    the lab checklist for a real arm
     neucf view / run --view        the live page (cli/view.py); neucf scene ...: balls on the emulator's table
+    neucf sweep GRID.yaml          NeuCF parameter sweeps on Ray (local, or --address a cluster)
     neucf emulator ...             same as kortex-emulator
 
 Errors are one line on stderr: exit 2 for bad input (arguments, files, an output folder that
@@ -74,19 +75,28 @@ def _plan(args, default_scenarios: str):
 
 
 def cmd_experiments(args, default_scenarios: str) -> int:
+    from ..experiments.parallel import default_jobs, run_parallel
     from ..experiments.report import tables_markdown
     from ..experiments.runner import run_experiments
     from .view import watch
 
     plan = _plan(args, default_scenarios)
+    if args.arm and (args.jobs or 1) > 1:
+        raise CliError("--jobs runs several embedded emulators; with a real arm, trials run one at a time", 2)
     out = prepare_output(args)
     t0 = time.perf_counter()
     try:
         with _log_to_folder(out), progress_bar(plan.trials(), not args.no_progress) as (step, say):
-            with open_world(args, say) as world, watch(args, world, plan.trials()) as live:
-                records = run_experiments(live.world, plan, out, progress=step, plots=args.plots,
-                                          observer=live.observer)
-    except SystemExit as stop:  # Ctrl-C or the page's Stop: the arm was stopped (cli/view.py watch)
+            if args.arm or getattr(args, "view", False):  # one world: a lab, or a run watched live
+                with open_world(args, say) as world, watch(args, world, plan.trials()) as live:
+                    records = run_experiments(live.world, plan, out, progress=step, plots=args.plots,
+                                              observer=live.observer)
+            else:  # embedded emulators, one per worker process
+                try:
+                    records = run_parallel(plan, out, args.jobs or default_jobs(), progress=step, plots=args.plots)
+                except KeyboardInterrupt:
+                    raise SystemExit(130) from None
+    except SystemExit as stop:  # Ctrl-C, or the page's Stop: the arm was stopped (cli/view.py watch)
         if stop.code == 130:
             raise CliError(f"interrupted: the completed runs are kept in {out}", 130) from None
         raise
@@ -130,6 +140,8 @@ def build_parser() -> argparse.ArgumentParser:
     from .bringup import add_arguments as bringup_arguments
     from .scene import add_arguments as scene_arguments
 
+    from .sweep import add_arguments as sweep_arguments
+
     camera_arguments(sub)
     bringup_arguments(sub)
     view_arguments(sub)
@@ -137,6 +149,7 @@ def build_parser() -> argparse.ArgumentParser:
     from .calibrate_arm import add_arguments as calibrate_arm_arguments
 
     calibrate_arm_arguments(sub)
+    sweep_arguments(sub)
     emu = sub.add_parser("emulator", help="run the Gen3-lite emulator (same as kortex-emulator)", add_help=False)
     emu.add_argument("rest", nargs=argparse.REMAINDER)
     for sp in sub.choices.values():  # --log-level also after the sub-command
