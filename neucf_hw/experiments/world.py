@@ -12,7 +12,6 @@ from dataclasses import replace
 from typing import Optional
 
 from ..arm import ArmDriver, open_arm
-from ..arm.monitor import CommandMonitor
 from ..beacons import BeaconState
 from .lockstep import LockstepExchange
 from .scenarios import BeaconEvent
@@ -73,9 +72,6 @@ class EmulatorWorld(World):
         # lockstep: emulated time stands still between the runner's steps, however long the host
         # takes, so the driver's wall-clock watchdog must not stop the arm in between
         self.arm = open_arm(arm_url + ("&" if "?" in arm_url else "?") + f"watchdog_ms={LOCKSTEP_WATCHDOG_MS}")
-        # the command monitor's elapsed time between commands is the arm's (emulator) time, not the
-        # host's, so how loaded the host is cannot change what is sent
-        self.arm.monitor = CommandMonitor(self.arm.monitor.accel_cm_s2, clock=self.now)
         self._last_frame_t = -1e9
         self._states: list[BeaconState] = []
         self._time = state.time_s  # emulator time moves only in wait(), so it is known here

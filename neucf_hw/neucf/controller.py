@@ -148,6 +148,9 @@ class NeuCFController:
         if not p.tracking:
             self.x[POS] += p.position_sync * (measured - self.x[POS])
             return
+        if self.phase is Phase.REACHED:  # holding: the reference is where the hand comes to rest, so
+            self.x[POS] = measured  # the tracker adds nothing to the guarded hold (never pulls away)
+            return
         gap = self.x[POS] - measured
         d = float(np.hypot(*gap))
         if d > p.plan_tolerance_cm:
