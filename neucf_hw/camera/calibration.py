@@ -211,6 +211,32 @@ class Calibration:
         return d
 
 
+def _camera_centre(M: np.ndarray, H: np.ndarray | None, pp: np.ndarray, focal_px: float | None,
+                   camera_height_cm: float | None, ball_diameter_cm: float) -> tuple[float, float, float] | None:
+    """Where the camera is above W (cm), for parallax correction: from the focal length (through the
+    homography, or the affine map's scale at the principal point), the height given overriding."""
+    centre = None
+    if focal_px is not None:
+        if not focal_px > 0:
+            raise ValueError(f"focal_px must be positive, got {focal_px}")
+        if H is not None:
+            K = np.array([[focal_px, 0, pp[0]], [0, focal_px, pp[1]], [0, 0, 1.0]])
+            centre = tuple(float(v) for v in camera_center_from_homography(H, K))
+        else:
+            nadir = apply_affine(M, pp)[0]
+            height = focal_px / local_scale_px_per_cm(M, pp)
+            centre = (float(nadir[0]), float(nadir[1]), float(height))
+    if camera_height_cm is not None:
+        if not camera_height_cm > ball_diameter_cm:
+            raise ValueError(f"camera_height_cm must exceed the ball diameter, got {camera_height_cm}")
+        if centre is None:
+            nadir = (apply_homography(H, pp) if H is not None else apply_affine(M, pp))[0]
+            centre = (float(nadir[0]), float(nadir[1]), float(camera_height_cm))
+        else:
+            centre = (centre[0], centre[1], float(camera_height_cm))
+    return centre
+
+
 def calibrate_from_corners(
     corners_px: Any,
     table_size_cm: Sequence[float] = DEFAULT_TABLE_CM,
@@ -243,26 +269,7 @@ def calibrate_from_corners(
     model = "homography" if H is not None else "affine"
     pp = (np.array(principal_point, float) if principal_point is not None
           else (np.array(resolution, float) - 1.0) / 2.0)
-    centre = None
-    if focal_px is not None:
-        if not focal_px > 0:
-            raise ValueError(f"focal_px must be positive, got {focal_px}")
-        if H is not None:
-            K = np.array([[focal_px, 0, pp[0]], [0, focal_px, pp[1]], [0, 0, 1.0]])
-            centre = tuple(float(v) for v in camera_center_from_homography(H, K))
-        else:
-            nadir = apply_affine(M, pp)[0]
-            height = focal_px / local_scale_px_per_cm(M, pp)
-            centre = (float(nadir[0]), float(nadir[1]), float(height))
-    if camera_height_cm is not None:
-        if not camera_height_cm > ball_diameter_cm:
-            raise ValueError(f"camera_height_cm must exceed the ball diameter, got {camera_height_cm}")
-        if centre is None:
-            mat = H if H is not None else M
-            nadir = (apply_homography(mat, pp) if H is not None else apply_affine(mat, pp))[0]
-            centre = (float(nadir[0]), float(nadir[1]), float(camera_height_cm))
-        else:
-            centre = (centre[0], centre[1], float(camera_height_cm))
+    centre = _camera_centre(M, H, pp, focal_px, camera_height_cm, ball_diameter_cm)
     cal = Calibration(
         table_size_cm=ts, corners_px=c.copy(), affine=M, homography=H,
         resolution=(int(resolution[0]), int(resolution[1])), source=source, name=name,
@@ -321,10 +328,8 @@ def _validate_table_to_base(t: Any) -> TableToBase:
     return TableToBase(matrix=m, plane_z_m=z)
 
 
-def calibration_from_dict(d: Any) -> Calibration:
-    """Validate every field; raise CalibrationError naming the first bad one."""
-    if not isinstance(d, dict):
-        raise CalibrationError(f"calibration must be a mapping, got {type(d).__name__}")
+def _sizes(d: dict) -> tuple[tuple[int, int], tuple[float, float]]:
+    """The file's header fields checked; its resolution and table size."""
     if d.get("version") != FORMAT_VERSION:
         raise _bad("version", f"expected {FORMAT_VERSION}, got {d.get('version')!r}")
     for key in ("name", "created", "source"):
@@ -339,6 +344,11 @@ def calibration_from_dict(d: Any) -> Calibration:
             or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0
                        for v in ts)):
         raise _bad("table_size_cm", f"expected [width, height] positive cm, got {ts!r}")
+    return (res[0], res[1]), (float(ts[0]), float(ts[1]))
+
+
+def _maps(d: dict, ts: tuple[float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, str]:
+    """Corners, the affine map, the homography (or None) and the model, each checked on the corners."""
     corners = d.get("corners_px")
     n = len(corners) if isinstance(corners, (list, tuple)) else 0
     if n not in (3, 4):
@@ -367,30 +377,50 @@ def calibration_from_dict(d: Any) -> Calibration:
         raise _bad("model", f"expected 'affine' or 'homography', got {model!r}")
     if model == "homography" and H is None:
         raise _bad("model", "is 'homography' but no homography is given")
+    return c, M, H, model
+
+
+def _residuals(d: dict) -> dict[str, float]:
     residuals = d.get("residuals_cm", {}) or {}
     if not isinstance(residuals, dict):
         raise _bad("residuals_cm", f"expected a mapping, got {residuals!r}")
     for k, v in residuals.items():
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
             raise _bad(f"residuals_cm.{k}", f"expected a finite number >= 0, got {v!r}")
-    ball = _number(d, "ball_diameter_cm", positive=True) if "ball_diameter_cm" in d else BALL_DIAMETER_CM
+    return {k: float(v) for k, v in residuals.items()}
+
+
+def _camera(d: dict, ball: float) -> tuple[float | None, tuple[float, float, float] | None]:
+    """The camera block: focal length (px) and centre (cm), each optional."""
     focal, centre = None, None
     cam = d.get("camera")
-    if cam is not None:
-        if not isinstance(cam, dict):
-            raise _bad("camera", f"expected a mapping with focal_px and center_cm, got {cam!r}")
-        if cam.get("focal_px") is not None:
-            focal = _number(cam, "focal_px", "camera.", positive=True)
-        if cam.get("center_cm") is not None:
-            cc = _matrix({"center_cm": [cam["center_cm"]]}, "center_cm", (1, 3), "camera.")[0]
-            if not cc[2] > ball:
-                raise _bad("camera.center_cm", f"height {cc[2]} cm must exceed the ball diameter {ball} cm")
-            centre = (float(cc[0]), float(cc[1]), float(cc[2]))
+    if cam is None:
+        return focal, centre
+    if not isinstance(cam, dict):
+        raise _bad("camera", f"expected a mapping with focal_px and center_cm, got {cam!r}")
+    if cam.get("focal_px") is not None:
+        focal = _number(cam, "focal_px", "camera.", positive=True)
+    if cam.get("center_cm") is not None:
+        cc = _matrix({"center_cm": [cam["center_cm"]]}, "center_cm", (1, 3), "camera.")[0]
+        if not cc[2] > ball:
+            raise _bad("camera.center_cm", f"height {cc[2]} cm must exceed the ball diameter {ball} cm")
+        centre = (float(cc[0]), float(cc[1]), float(cc[2]))
+    return focal, centre
+
+
+def calibration_from_dict(d: Any) -> Calibration:
+    """Validate every field; raise CalibrationError naming the first bad one."""
+    if not isinstance(d, dict):
+        raise CalibrationError(f"calibration must be a mapping, got {type(d).__name__}")
+    res, ts = _sizes(d)
+    c, M, H, model = _maps(d, ts)
+    residuals = _residuals(d)
+    ball = _number(d, "ball_diameter_cm", positive=True) if "ball_diameter_cm" in d else BALL_DIAMETER_CM
+    focal, centre = _camera(d, ball)
     t2b = _validate_table_to_base(d["table_to_base"]) if d.get("table_to_base") is not None else None
     return Calibration(
-        table_size_cm=(float(ts[0]), float(ts[1])), corners_px=c, affine=M, homography=H,
-        resolution=(res[0], res[1]), source=d.get("source", ""), name=d.get("name", ""),
-        created=str(d.get("created", "")), residuals_cm={k: float(v) for k, v in residuals.items()},
+        table_size_cm=ts, corners_px=c, affine=M, homography=H, resolution=res, source=d.get("source", ""),
+        name=d.get("name", ""), created=str(d.get("created", "")), residuals_cm=residuals,
         model=model, focal_px=focal, camera_center_cm=centre, ball_diameter_cm=ball, table_to_base=t2b)
 
 
