@@ -568,6 +568,47 @@ def _overlaps_ok(check: Callable[[list[float]], bool], base: list[float]) -> lis
     return [0.0] * len(base)
 
 
+def _superpose(trajs: list, starts: list[np.ndarray], q0: np.ndarray, ov: Sequence[float],
+               dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rest-to-rest joint segments laid end to end, each overlapping the next by ``ov[i]`` s."""
+    t, st = 0.0, []
+    for i, tr in enumerate(trajs):
+        st.append(t)
+        t += tr.duration - (ov[i] if i < len(ov) else 0.0)
+    n = max(1, math.ceil(max(s + tr.duration for s, tr in zip(st, trajs)) / dt - 1e-9))
+    q = np.tile(q0, (n, 1))
+    for i, (s, tr) in enumerate(zip(st, trajs)):
+        q += _positions(tr, dt, t0=-s, n=n) - starts[i]
+    qd, qdd = _finite_diff(q, q0, np.zeros(6), dt)  # integrator-consistent
+    return q, qd, qdd
+
+
+class _Blends:
+    """Superposed plans and their peak tool speeds for candidate overlaps, each computed once."""
+
+    def __init__(self, kin: Kinematics, lim: Limits, trajs: list, starts: list[np.ndarray], q0: np.ndarray) -> None:
+        self.kin, self.lim, self.trajs, self.starts, self.q0 = kin, lim, trajs, starts, q0
+        self._plans: dict[tuple, tuple] = {}
+        self._speeds: dict[tuple, float] = {}
+
+    def plan(self, ov: Sequence[float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        key = tuple(ov)
+        if key not in self._plans:
+            self._plans[key] = _superpose(self.trajs, self.starts, self.q0, ov, self.lim.dt)
+        return self._plans[key]
+
+    def tool_speed(self, ov: Sequence[float]) -> float:
+        key = tuple(ov)
+        if key not in self._speeds:
+            q, qd, _ = self.plan(ov)
+            self._speeds[key] = _max_tool_speed(self.kin, q, qd, 5)
+        return self._speeds[key]
+
+    def feasible(self, ov: Sequence[float]) -> bool:
+        qd = self.plan(ov)[1]
+        return bool(np.all(np.abs(qd) <= self.lim.qd_max)) and self.tool_speed(ov) <= 0.98 * self.lim.lin_v
+
+
 def plan_angular_waypoints(
     kin: Kinematics, lim: Limits, q0: np.ndarray, targets: list[np.ndarray], durations: list[float | None],
     speed: np.ndarray | Sequence[np.ndarray], blend: bool,
@@ -592,43 +633,10 @@ def plan_angular_waypoints(
             if durations[i] is not None and tr.duration > durations[i] + lim.dt:
                 raise MotionError("CONTROL_LARGE_SPEED", f"waypoint {i}: duration {durations[i]} s too short")
         base = [min(trajs[i].duration, trajs[i + 1].duration) / 4 if blend else 0.0 for i in range(len(trajs) - 1)]
-
-        built: dict[tuple, tuple] = {}
-
-        def build(ov: list[float]):
-            key = tuple(ov)
-            if key not in built:
-                built[key] = _build(ov)
-            return built[key]
-
-        def _build(ov: list[float]):
-            t, st = 0.0, []
-            for i, tr in enumerate(trajs):
-                st.append(t)
-                t += tr.duration - (ov[i] if i < len(ov) else 0.0)
-            n = max(1, math.ceil(max(s + tr.duration for s, tr in zip(st, trajs)) / lim.dt - 1e-9))
-            q = np.tile(q0, (n, 1))
-            for i, (s, tr) in enumerate(zip(st, trajs)):
-                q += _positions(tr, lim.dt, t0=-s, n=n) - starts[i]
-            qd, qdd = _finite_diff(q, q0, np.zeros(6), lim.dt)  # integrator-consistent
-            return q, qd, qdd
-
-        tool_speed: dict[tuple, float] = {}
-
-        def speed_of(ov: list[float]) -> float:
-            key = tuple(ov)
-            if key not in tool_speed:
-                q, qd, _ = build(ov)
-                tool_speed[key] = _max_tool_speed(kin, q, qd, 5)
-            return tool_speed[key]
-
-        def check(ov: list[float]) -> bool:
-            qd = build(ov)[1]
-            return bool(np.all(np.abs(qd) <= lim.qd_max)) and speed_of(ov) <= 0.98 * lim.lin_v
-
-        ov = _overlaps_ok(check, base)
-        q, qd, qdd = build(ov)
-        vt = speed_of(ov)
+        blends = _Blends(kin, lim, trajs, starts, q0)
+        ov = _overlaps_ok(blends.feasible, base)
+        q, qd, qdd = blends.plan(ov)
+        vt = blends.tool_speed(ov)
         if vt <= 0.98 * lim.lin_v:
             return PlannedMotion(q, qd, qdd, False, q0, np.zeros(6))
         if fixed:
