@@ -179,8 +179,7 @@ def build_tables(records: Iterable[Mapping[str, Any]], specs: Sequence[TableSpec
         for k in ("scenario", "controller"):
             if k not in r:
                 raise ValueError(f"record {i} has no {k!r} key")
-        if r["controller"] not in CONTROLLERS:
-            raise ValueError(f"record {i}: controller {r['controller']!r} is not one of {CONTROLLERS}")
+    recs = [r for r in recs if r["controller"] in CONTROLLERS]  # the paper's tables compare these two
     present = {r["scenario"] for r in recs}
     out = []
     for spec in specs:

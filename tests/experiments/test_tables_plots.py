@@ -63,9 +63,11 @@ def test_error_derived_from_final_and_target():
     assert "n/a" in tables.to_markdown(t1)
 
 
-def test_bad_record():
+def test_bad_record_and_other_controllers():
     with pytest.raises(ValueError, match="controller"):
-        tables.build_tables([{"scenario": "stop", "controller": "pid"}])
+        tables.build_tables([{"scenario": "stop"}])
+    # a third controller's runs are kept in results.json but not in the paper's two-column tables
+    assert tables.build_tables([{"scenario": "stop", "controller": "pid"}]) == []
 
 
 def test_write_tables(records, tmp_path):
