@@ -167,12 +167,29 @@ def deferred_interrupt() -> Iterator[Callable[[], None]]:
         signal.signal(signal.SIGINT, previous)
 
 
+def _pending(q) -> list:
+    """What a queue holds now, without waiting."""
+    items = []
+    while True:
+        try:
+            items.append(q.get_nowait())
+        except queue.Empty:
+            return items
+        except Exception as exc:  # a message half written by a worker that was killed
+            log.debug("dropped an unreadable message from a worker: %s", exc)
+            return items
+
+
 class _Worker:
-    def __init__(self, ctx, worker_id: int, outbox, log_level: int) -> None:
+    """One worker process with its own queues: a worker killed while it writes can leave its queue's
+    lock taken, so no other worker may share it (a shared outbox then blocks everyone)."""
+
+    def __init__(self, ctx, worker_id: int, log_level: int) -> None:
         self.id = worker_id
         self.inbox = ctx.Queue()
+        self.outbox = ctx.Queue()
         self.task: Optional[CellTask] = None
-        self.process = ctx.Process(target=_worker_main, args=(worker_id, self.inbox, outbox, log_level),
+        self.process = ctx.Process(target=_worker_main, args=(worker_id, self.inbox, self.outbox, log_level),
                                    name=f"neucf-worker-{worker_id}", daemon=True)
         self.process.start()
 
@@ -189,13 +206,12 @@ class CellPool:
 
     def __init__(self, jobs: int) -> None:
         self._ctx = mp.get_context("spawn")  # a clean interpreter: no inherited threads or sockets
-        self.outbox = self._ctx.Queue()
         self._log_level = logging.getLogger().getEffectiveLevel()
         self._ids = itertools.count(1)
         self._idle_deaths = 0
         self.workers: list[_Worker] = []
         with _spawning():
-            self.workers = [_Worker(self._ctx, next(self._ids), self.outbox, self._log_level) for _ in range(jobs)]
+            self.workers = [_Worker(self._ctx, next(self._ids), self._log_level) for _ in range(jobs)]
 
     def idle(self) -> list[_Worker]:
         return [w for w in self.workers if w.task is None and w.process.is_alive()]
@@ -220,27 +236,38 @@ class CellPool:
                     raise RuntimeError(f"experiment workers keep dying without a cell (last exit code "
                                        f"{w.process.exitcode}); run with --jobs 1 --log-level DEBUG to see why")
             with _spawning():
-                self.workers.append(_Worker(self._ctx, next(self._ids), self.outbox, self._log_level))
+                self.workers.append(_Worker(self._ctx, next(self._ids), self._log_level))
         return out
 
     def _drain(self, timeout: float) -> list[Event]:
+        """Everything the live workers sent, waiting up to ``timeout`` for the first item."""
         out: list[Event] = []
-        by_id = {w.id: w for w in self.workers}
+        deadline = time.monotonic() + timeout
         while True:
-            try:
-                item = self.outbox.get(timeout=timeout) if timeout > 0 and not out else self.outbox.get_nowait()
-            except queue.Empty:
+            got = False
+            for worker in list(self.workers):
+                for item in _pending(worker.outbox):
+                    got = True
+                    event = self._event(worker, item)
+                    if event is not None:
+                        out.append(event)
+            if out or (not got and time.monotonic() >= deadline):
                 return out
-            if isinstance(item, logging.LogRecord):
-                logging.getLogger(item.name).handle(item)
-                continue
-            kind, worker_id, _index, value = item
-            worker = by_id.get(worker_id)
-            if worker is None or worker.task is None:
-                continue  # from a worker already written off
-            out.append(Event(kind, worker.task, value))
-            if kind in ("done", "error"):
-                worker.task = None
+            if not got:
+                time.sleep(0.005)
+
+    @staticmethod
+    def _event(worker: "_Worker", item) -> Optional[Event]:
+        if isinstance(item, logging.LogRecord):
+            logging.getLogger(item.name).handle(item)
+            return None
+        kind, _worker_id, _index, value = item
+        if worker.task is None:
+            return None  # from a cell already written off
+        event = Event(kind, worker.task, value)
+        if kind in ("done", "error"):
+            worker.task = None
+        return event
 
     def stop(self, now: bool) -> None:
         """End every worker: after its cell (``now`` False) or at once (SIGTERM: the arm is stopped
@@ -261,15 +288,15 @@ class CellPool:
                 log.warning("worker %d did not stop in %.0f s: killed", w.id, STOP_GRACE_S)
                 w.process.kill()
                 w.process.join(1.0)
-        self.outbox.close()
+        for w in self.workers:
+            w.outbox.close()
 
     def _discard(self, timeout: float) -> None:
-        try:
-            item = self.outbox.get(timeout=timeout)
-        except queue.Empty:
-            return
-        if isinstance(item, logging.LogRecord):
-            logging.getLogger(item.name).handle(item)
+        time.sleep(timeout)
+        for w in self.workers:
+            for item in _pending(w.outbox):
+                if isinstance(item, logging.LogRecord):
+                    logging.getLogger(item.name).handle(item)
 
 
 class PlanOrder:
