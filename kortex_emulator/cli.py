@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import logging
 import signal
 import sys
@@ -22,6 +23,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lockstep", action="store_true", help="emulator time advances only through Scene.Advance")
     p.add_argument("--speed-limit", type=float, help="tool linear speed limit in m/s (default and maximum 0.25)")
     p.add_argument("--user", action="append", metavar="NAME:PASSWORD", help="accepted credentials (default admin:admin)")
+    p.add_argument("--stall-ms", type=float,
+                   help="log UDP replies, physics batches and GC pauses longer than this many ms (default 0: off)")
     p.add_argument("--log-level", default="INFO", help="DEBUG, INFO, WARNING (default INFO)")
     return p
 
@@ -29,7 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
 def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
     cfg = EmulatorConfig.from_file(args.config) if args.config else EmulatorConfig()
     changes = {}
-    for name in ("host", "port", "udp_port", "scene_port", "speed_limit"):
+    for name in ("host", "port", "udp_port", "scene_port", "speed_limit", "stall_ms"):
         value = getattr(args, name)
         if value is not None:
             changes[name] = value
@@ -50,6 +53,14 @@ def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
     return cfg
 
 
+def settle_gc() -> None:
+    """After start-up, in the emulator's own process: collect once, then freeze what is left, so
+    later collections never walk the ~40k long-lived objects of the loaded libraries (a full
+    collection over them holds every thread, the UDP replies too, for 20-40 ms)."""
+    gc.collect()
+    gc.freeze()
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=getattr(logging, args.log_level.upper(), logging.INFO),
@@ -63,6 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     from .emulator import Emulator
 
     emulator = Emulator(cfg)
+    settle_gc()
     try:
         emulator.start()
     except OSError as exc:

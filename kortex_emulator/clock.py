@@ -14,6 +14,7 @@ from typing import Callable
 log = logging.getLogger(__name__)
 
 MAX_CATCH_UP_S = 0.1  # a real-time loop that fell further behind drops the lag instead of racing
+MAX_BATCH_STEPS = 10  # real time: steps per hold of the robot lock when catching up
 
 
 class PhysicsClock:
@@ -28,6 +29,10 @@ class PhysicsClock:
         self._thread: threading.Thread | None = None
         self.advanced = threading.Condition()
         self.lag_drops = 0
+        #: seconds of each batch of steps with the lock held, and its step count (the stall log's seam)
+        self.on_batch: Callable[[float, int], None] | None = None
+        #: the arm's state after the last batch of steps (``ArmSnapshot``), for readers that must not wait
+        self.latest = arm.snapshot()
 
     @property
     def time(self) -> float:
@@ -63,8 +68,13 @@ class PhysicsClock:
 
     def _step(self, n: int) -> None:
         with self.lock:
+            t0 = time.perf_counter()
             self.arm.step(n)
             self.steps += n
+            self.latest = self.arm.snapshot()
+            held = time.perf_counter() - t0
+        if self.on_batch is not None:
+            self.on_batch(held, n)
         for fn in self._observers:
             try:
                 fn()
@@ -83,7 +93,11 @@ class PhysicsClock:
                 log.warning("physics fell %.0f ms behind real time; dropping the lag", due * self.dt * 1e3)
                 t0 += (due - 1) * self.dt
                 due = 1
-            if due > 0:
-                self._step(due)
-                done += due
-            time.sleep(0.0005)
+            while due > 0:  # a catch-up runs in short batches: the lock is free in between
+                k = min(due, MAX_BATCH_STEPS)
+                self._step(k)
+                done += k
+                due -= k
+            wait = t0 + (done + 1) * self.dt - time.monotonic()  # until the next step is due
+            if wait > 0:
+                time.sleep(wait)

@@ -34,6 +34,7 @@ class EmulatorConfig:
     table_to_base: Optional[list[list[float]]] = None
     plane_z_m: Optional[float] = None
     seed: int = 0
+    stall_ms: float = 0.0  # > 0: log what holds the UDP path up longer than this (kortex_emulator.stalls)
 
     @classmethod
     def from_file(cls, path: str | Path) -> "EmulatorConfig":
@@ -69,6 +70,8 @@ class EmulatorConfig:
             value = getattr(self, name)
             if value is not None and not 0 <= value <= 65535:
                 raise ValueError(f"{source}: {name} {value} is not a port number")
+        if not 0 <= self.stall_ms <= 10000:
+            raise ValueError(f"{source}: stall_ms {self.stall_ms} must be in [0, 10000] (0: no stall log)")
         if not self.credentials:
             raise ValueError(f"{source}: credentials must name at least one user")
         if self.table_to_base is not None:

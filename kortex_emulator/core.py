@@ -189,6 +189,18 @@ class EmulatorCore:
         self.notifier.publish(SERVOING_TOPIC, note)
         self._publish_arm_state()
 
+    def robot_snapshot(self):
+        """The arm's state (``ArmSnapshot``) without waiting for the robot lock: read now when the
+        lock is free, else the state the physics clock published after its last batch of steps
+        (in real time at most a few milliseconds old). Cyclic feedback reads this, so a physics
+        batch, a command or a stalled thread holding the lock never holds up a UDP reply."""
+        if self.lock.acquire(blocking=False):
+            try:
+                return self.arm.snapshot()
+            finally:
+                self.lock.release()
+        return self.clock.latest
+
     @contextlib.contextmanager
     def robot(self):
         """Hold the robot lock; the robot's MotionError / IKError leave as Kortex errors with their sub-code."""

@@ -15,6 +15,7 @@ from .config import EmulatorConfig
 from .core import EmulatorCore
 from .dispatcher import EmulatorDispatcher
 from .services import base_service, config_service, cyclic_service, session_service
+from .stalls import StallLog
 
 log = logging.getLogger(__name__)
 
@@ -28,13 +29,24 @@ class Emulator:
         for module in (session_service, base_service, cyclic_service, config_service):
             module.register(table, self.core)
         self.table = table
+        self.stall_log = StallLog(self.config.stall_ms / 1e3) if self.config.stall_ms > 0 else None
         self.server = KortexServer(EmulatorDispatcher(table, self.core), self.config.host, self.config.port,
-                                   self.config.udp_port)
+                                   self.config.udp_port, udp_timing=self._udp_timing if self.stall_log else None)
         self._scene_server = None
         self.scene_port: Optional[int] = None
         self.scene = None
 
+    def _udp_timing(self, arrived: float, received: float, sent: float) -> None:
+        self.stall_log.record("udp queue", received - arrived)
+        self.stall_log.record("udp serve", sent - received)
+
+    def _physics_batch(self, held: float, steps: int) -> None:
+        self.stall_log.record("physics", held, f"{steps} steps")
+
     def start(self) -> "Emulator":
+        if self.stall_log is not None:
+            self.stall_log.install_gc_timing()
+            self.core.clock.on_batch = self._physics_batch
         self.server.start()
         self.core.start()
         if self.config.scene_port is not None:
@@ -68,6 +80,9 @@ class Emulator:
             self._scene_server.stop(grace=0.5).wait(1.0)
         self.server.stop()
         self.core.stop()
+        if self.stall_log is not None:
+            self.stall_log.remove_gc_timing()
+            self.stall_log.log_summary()
 
     def __enter__(self) -> "Emulator":
         return self.start()

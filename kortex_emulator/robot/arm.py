@@ -70,6 +70,7 @@ from .motion import (
     plan_joint_motion,
 )
 from .planar import DEFAULT_TABLE, TableTransform, start_joints_deg
+from .snapshot import ArmSnapshot
 
 log = logging.getLogger(__name__)
 
@@ -240,6 +241,12 @@ class ArmSim:
 
     def joint_torques(self) -> np.ndarray:
         return np.array(self.dyn.tau)
+
+    def snapshot(self) -> ArmSnapshot:
+        """A copy of the state (see :mod:`.snapshot`), safe to read from any thread."""
+        with self._lock:
+            dyn = self.dyn
+            return ArmSnapshot(self.time, dyn.q.copy(), dyn.qd.copy(), np.array(dyn.tau), self.q_ref.copy())
 
     def tool_pose(self) -> np.ndarray:
         with self._lock:

@@ -1,8 +1,9 @@
 """BaseCyclic: RefreshFeedback, Refresh, RefreshCommand, over TCP or UDP.
 
-Feedback is assembled from the robot state at the moment of the call. Commands are accepted
-only in LOW_LEVEL_SERVOING and only from the session that switched to it; actuator positions
-are degrees ([0, 360) as reported, any equivalent accepted) and go to ``ArmSim.low_level_command``,
+Feedback is assembled from the robot state at the moment of the call, or, while the robot lock
+is taken, from the state the physics published after its last batch (``core.robot_snapshot``): a
+feedback request never waits for the physics. Commands are accepted only in LOW_LEVEL_SERVOING and
+only from the session that switched to it; actuator positions are degrees ([0, 360) as reported, any equivalent accepted) and go to ``ArmSim.low_level_command``,
 which rate-limits them so the safety limits hold whatever the client sends.
 """
 from __future__ import annotations
@@ -18,6 +19,7 @@ from neucf_hw.kortex.server import ServiceTable
 from neucf_hw.pb import Base_pb2, BaseCyclic_pb2, Common_pb2, Errors_pb2
 
 from ..core import EmulatorCore
+from ..robot.snapshot import SnapshotReader
 from .base_service import signed180, wrap360
 
 
@@ -26,17 +28,14 @@ class CyclicService:
         self.core = core
         self.arm = core.arm
         self._frame_lock = threading.Lock()
+        self._reader = SnapshotReader(core.arm.model)
         self._frame_id = 0
 
     def _feedback(self, frame_id: int | None = None) -> BaseCyclic_pb2.Feedback:
-        arm = self.arm
-        with self.core.lock:
-            q = wrap360(arm.joint_positions_deg())
-            qd = arm.joint_velocities_deg()
-            tau = arm.joint_torques()
-            pose = arm.tool_pose()
-            twist = arm.tool_twist()
-            commanded = arm.commanded_tool_pose()
+        snap = self.core.robot_snapshot()  # never waits for the robot lock
+        tool = self._reader.tool(snap)
+        q, qd, tau = wrap360(np.degrees(snap.q)), np.degrees(snap.qd), snap.tau
+        pose, twist, commanded = tool.pose, tool.twist, tool.commanded_pose
         fb = BaseCyclic_pb2.Feedback()
         with self._frame_lock:
             self._frame_id = (self._frame_id + 1) & 0xFFFFFFFF

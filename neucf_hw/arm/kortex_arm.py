@@ -228,8 +228,13 @@ class KortexArm(ArmDriver):
         ja = self._call("Base.GetMeasuredJointAngles", response_type=Base_pb2.JointAngles)
         return tuple(a.value for a in sorted(ja.joint_angles, key=lambda a: a.joint_identifier))
 
-    def feedback(self) -> FeedbackSample:
+    def feedback(self, deadline_s: Optional[float] = None) -> FeedbackSample:
+        """One sample. Without ``deadline_s`` a UDP request that fails is repeated over TCP; with it
+        (a cyclic loop's deadline) the sample comes over UDP within it or ``ArmTimeoutError`` is
+        raised (METHOD_TIMEOUT), since a sample fetched after the deadline is of no use to the loop."""
         router = self._udp_router if self._udp_router is not None and self._udp_router.connected else None
+        if deadline_s is not None:
+            return self._sample(self._feedback_by(router, deadline_s))
         if router is not None:
             try:
                 fb = router.call(uid("BaseCyclic.RefreshFeedback"), None, BaseCyclic_pb2.Feedback,
@@ -240,6 +245,16 @@ class KortexArm(ArmDriver):
         else:
             fb = self._call("BaseCyclic.RefreshFeedback", response_type=BaseCyclic_pb2.Feedback)
         return self._sample(fb)
+
+    def _feedback_by(self, udp: Optional[Router], deadline_s: float) -> BaseCyclic_pb2.Feedback:
+        if not (math.isfinite(deadline_s) and deadline_s > 0):
+            raise ValueError(f"feedback deadline {deadline_s} s must be a positive number")
+        if udp is None:
+            return self._call("BaseCyclic.RefreshFeedback", response_type=BaseCyclic_pb2.Feedback, timeout=deadline_s)
+        try:
+            return udp.call(uid("BaseCyclic.RefreshFeedback"), None, BaseCyclic_pb2.Feedback, timeout=deadline_s)
+        except KortexError as exc:
+            raise translate(exc, "BaseCyclic.RefreshFeedback over UDP") from None
 
     def _sample(self, fb: BaseCyclic_pb2.Feedback) -> FeedbackSample:
         b = fb.base

@@ -11,6 +11,8 @@ from __future__ import annotations
 import itertools
 import logging
 import socket
+import struct
+import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -125,12 +127,35 @@ def validate_request(msg: codec.Message) -> None:
         )
 
 
+#: ``udp_timing(arrived, received, sent)``: wall-clock (time.time) seconds of a datagram's kernel
+#: arrival, of its receipt by the UDP thread and of the reply's send (the stall log's seam).
+UdpTiming = Callable[[float, float, float], None]
+_SO_TIMESTAMPNS = 35  # Linux: kernel receive timestamps (struct timespec) as ancillary data
+
+
+def _enable_rx_timestamps(udp: socket.socket) -> None:
+    if sys.platform.startswith("linux"):
+        try:
+            udp.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
+        except OSError:
+            pass
+
+
+def _rx_timestamp(ancdata: list, default: float) -> float:
+    for level, kind, data in ancdata:
+        if level == socket.SOL_SOCKET and kind == _SO_TIMESTAMPNS and len(data) >= 16:
+            sec, nsec = struct.unpack_from("qq", data)
+            return sec + nsec * 1e-9
+    return default
+
+
 class KortexServer:
     """TCP + UDP front end. ``start()`` binds; ports of 0 pick free ones."""
 
     def __init__(self, dispatcher: Dispatcher, host: str = "127.0.0.1", tcp_port: int = 10000,
-                 udp_port: Optional[int] = 10001) -> None:
+                 udp_port: Optional[int] = 10001, udp_timing: Optional[UdpTiming] = None) -> None:
         self.dispatcher = dispatcher
+        self.udp_timing = udp_timing
         self.host = host
         self._tcp_port = tcp_port
         self._udp_port = udp_port
@@ -271,9 +296,17 @@ class KortexServer:
     # -------------------------------------------------------------------- UDP
     def _udp_loop(self) -> None:
         udp = self._udp
+        timing = self.udp_timing
+        if timing is not None:
+            _enable_rx_timestamps(udp)  # without them, arrival = receipt
         while not self._stopping.is_set():
             try:
-                data, addr = udp.recvfrom(MAX_UDP_DATAGRAM + 1)
+                if timing is None:
+                    data, addr = udp.recvfrom(MAX_UDP_DATAGRAM + 1)
+                else:
+                    data, ancdata, _, addr = udp.recvmsg(MAX_UDP_DATAGRAM + 1, 64)
+                    received = time.time()
+                    arrived = _rx_timestamp(ancdata, received)
             except OSError:
                 return
             if not addr:  # the socket was shut down
@@ -296,6 +329,8 @@ class KortexServer:
             reply = self._handle(conn, data)
             if reply is not None:
                 conn.send(reply)
+            if timing is not None:
+                timing(arrived, received, time.time())
 
     # --------------------------------------------------------------- dispatch
     def _handle(self, conn: Connection, frame: bytes) -> Optional[bytes]:
