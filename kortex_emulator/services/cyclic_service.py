@@ -23,6 +23,22 @@ from ..robot.snapshot import SnapshotReader
 from .base_service import signed180, wrap360
 
 
+def _feedback_template() -> BaseCyclic_pb2.Feedback:
+    """The fields of every feedback that the emulator keeps constant (supply, temperatures, IMU)."""
+    fb = BaseCyclic_pb2.Feedback()
+    b = fb.base
+    b.arm_voltage, b.arm_current = 24.0, 0.8
+    b.temperature_cpu, b.temperature_ambient = 45.0, 25.0
+    b.imu_acceleration_z = 9.81
+    for _ in range(6):
+        a = fb.actuators.add()
+        a.voltage, a.temperature_motor, a.temperature_core = 24.0, 35.0, 40.0
+    return fb
+
+
+_FEEDBACK_TEMPLATE = _feedback_template()
+
+
 class CyclicService:
     def __init__(self, core: EmulatorCore) -> None:
         self.core = core
@@ -34,29 +50,23 @@ class CyclicService:
     def _feedback(self, frame_id: int | None = None) -> BaseCyclic_pb2.Feedback:
         snap = self.core.robot_snapshot()  # never waits for the robot lock
         tool = self._reader.tool(snap)
-        q, qd, tau = wrap360(np.degrees(snap.q)), np.degrees(snap.qd), snap.tau
-        pose, twist, commanded = tool.pose, tool.twist, tool.commanded_pose
         fb = BaseCyclic_pb2.Feedback()
+        fb.CopyFrom(_FEEDBACK_TEMPLATE)  # the constant fields, copied in C: much faster than setting them
         with self._frame_lock:
             self._frame_id = (self._frame_id + 1) & 0xFFFFFFFF
             fb.frame_id = self._frame_id if frame_id is None else frame_id
         b = fb.base
         b.active_state = self.core.arm_state()
-        b.arm_voltage, b.arm_current = 24.0, 0.8
-        b.temperature_cpu, b.temperature_ambient = 45.0, 25.0
-        b.imu_acceleration_z = 9.81
         (b.tool_pose_x, b.tool_pose_y, b.tool_pose_z,
-         b.tool_pose_theta_x, b.tool_pose_theta_y, b.tool_pose_theta_z) = (float(v) for v in pose)
+         b.tool_pose_theta_x, b.tool_pose_theta_y, b.tool_pose_theta_z) = tool.pose.tolist()
         (b.tool_twist_linear_x, b.tool_twist_linear_y, b.tool_twist_linear_z,
-         b.tool_twist_angular_x, b.tool_twist_angular_y, b.tool_twist_angular_z) = (float(v) for v in twist)
+         b.tool_twist_angular_x, b.tool_twist_angular_y, b.tool_twist_angular_z) = tool.twist.tolist()
         (b.commanded_tool_pose_x, b.commanded_tool_pose_y, b.commanded_tool_pose_z,
          b.commanded_tool_pose_theta_x, b.commanded_tool_pose_theta_y,
-         b.commanded_tool_pose_theta_z) = (float(v) for v in commanded)
-        for i in range(6):
-            a = fb.actuators.add()
-            a.position, a.velocity, a.torque = float(q[i]), float(qd[i]), float(tau[i])
-            a.current_motor = float(abs(tau[i]) * 0.1)
-            a.voltage, a.temperature_motor, a.temperature_core = 24.0, 35.0, 40.0
+         b.commanded_tool_pose_theta_z) = tool.commanded_pose.tolist()
+        q, qd = wrap360(np.degrees(snap.q)).tolist(), np.degrees(snap.qd).tolist()
+        for a, position, velocity, torque in zip(fb.actuators, q, qd, snap.tau.tolist()):
+            a.position, a.velocity, a.torque, a.current_motor = position, velocity, torque, abs(torque) * 0.1
         return fb
 
     def _command(self, conn, cmd: BaseCyclic_pb2.Command) -> None:

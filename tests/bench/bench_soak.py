@@ -38,7 +38,7 @@ REPO = Path(__file__).resolve().parents[2]
 BENCH = Path(__file__).resolve().parent
 sys.path[:0] = [str(REPO), str(BENCH)]
 
-from soak_load import CirclePattern, run_cyclic, run_twist  # noqa: E402
+from soak_load import CirclePattern, GcPauses, run_cyclic, run_twist  # noqa: E402
 
 READY = re.compile(r"emulator ready: (kortex://\S+)")
 STALL = re.compile(r"kortex_emulator\.stalls")
@@ -144,6 +144,7 @@ def run_ours(url: str, args: argparse.Namespace, pattern: CirclePattern) -> dict
             twist_out["stats"] = run_twist(arm.set_velocity, lambda: latest[0], pattern, args.twist_hz, stop)
 
         thread = threading.Thread(target=twist, name="soak-twist", daemon=True)
+        gc_pauses = GcPauses(args.client_gc == "freeze")
         thread.start()
         try:
             stats = run_cyclic(cycle, lambda exc: isinstance(exc, ArmTimeoutError), args.rate, args.duration,
@@ -151,9 +152,10 @@ def run_ours(url: str, args: argparse.Namespace, pattern: CirclePattern) -> dict
         finally:
             stop.set()
             thread.join(5.0)
+        client_gc = gc_pauses.finish()
         arm.stop()
     tw = twist_out.get("stats")
-    return {"cyclic": stats.summary(), "twist": vars(tw) if tw else {}}
+    return {"cyclic": stats.summary(), "twist": vars(tw) if tw else {}, "client_gc": client_gc}
 
 
 # ------------------------------------------------------------------------ official client
@@ -166,7 +168,7 @@ from kortex_api.SessionManager import SessionManager
 from kortex_api.autogen.client_stubs.BaseClientRpc import BaseClient
 from kortex_api.autogen.client_stubs.BaseCyclicClientRpc import BaseCyclicClient
 from kortex_api.autogen.messages import Base_pb2, Session_pb2
-from soak_load import CirclePattern, run_cyclic, run_twist
+from soak_load import CirclePattern, GcPauses, run_cyclic, run_twist
 
 a = json.loads(sys.argv[1])
 errors = []
@@ -204,16 +206,19 @@ stop = threading.Event()
 out = {}
 thread = threading.Thread(target=lambda: out.setdefault("twist", run_twist(send, lambda: latest[0], pattern,
                           a["twist_hz"], stop)), daemon=True)
+gc_pauses = GcPauses(a["client_gc"] == "freeze")
 thread.start()
 stats = run_cyclic(cycle, is_timeout, a["rate"], a["duration"], a["timeout_s"], a["late_s"])
 stop.set()
 thread.join(5.0)
+client_gc = gc_pauses.finish()
 base.Stop()
 for transport, router, session in (udp, tcp):
     session.CloseSession()
     transport.disconnect()
 tw = out.get("twist")
-print(json.dumps({"cyclic": stats.summary(), "twist": vars(tw) if tw else {}, "errors": errors[:5]}))
+print(json.dumps({"cyclic": stats.summary(), "twist": vars(tw) if tw else {}, "client_gc": client_gc,
+                  "errors": errors[:5]}))
 '''
 
 
@@ -236,7 +241,7 @@ def run_official(url: str, args: argparse.Namespace, pattern: CirclePattern) -> 
     params = {"tcp_port": parsed.port, "udp_port": parsed.options.udp_port, "rate": args.rate,
               "duration": args.duration, "timeout_s": args.timeout_ms / 1e3, "late_s": args.late_ms / 1e3,
               "twist_hz": args.twist_hz, "centre_cm": [centre[0] * 100.0, centre[1] * 100.0],
-              "radius_cm": pattern.radius_cm, "speed_cm_s": pattern.speed_cm_s}
+              "radius_cm": pattern.radius_cm, "speed_cm_s": pattern.speed_cm_s, "client_gc": args.client_gc}
     with tempfile.TemporaryDirectory() as tmp:
         script = Path(tmp) / "official_soak.py"
         script.write_text(OFFICIAL_SCRIPT)
@@ -283,6 +288,12 @@ def print_result(r: RunResult, args: argparse.Namespace) -> None:
     if tw:
         print(f"  twist stream: {tw['sent']:,} sent, {tw['errors']} errors, slowest call {tw['worst_call'] * 1e3:.1f} ms, "
               f"off the circle by at most {tw['max_radius_error_cm']:.2f} cm{'; last error: ' + tw['last_error'] if tw['errors'] else ''}")
+    cg = r.load.get("client_gc") or {}
+    if cg:
+        print(f"  client GC ({args.client_gc}): {cg['collections']} collections, worst {cg['worst_ms']:.1f} ms, "
+              f"total {cg['total_ms']:.0f} ms")
+    if r.load.get("errors"):
+        print(f"  client reported: {r.load['errors']}")
     s0, s1 = r.samples[0], r.samples[-1]
     per_min = ", ".join(f"{s.t / 60:.0f} min {s.rss_mb:.1f}" for s in r.samples[1:-1])
     cpu = 100.0 * (s1.cpu_s - s0.cpu_s) / max(s1.t - s0.t, 1e-9)
@@ -305,6 +316,10 @@ def parse_args(argv: Optional[list[str]]) -> argparse.Namespace:
     p.add_argument("--radius-cm", type=float, default=5.0, help="circle radius around the table centre")
     p.add_argument("--speed-cm-s", type=float, default=3.0, help="tool speed along the circle")
     p.add_argument("--client", choices=("ours", "official", "both"), default="ours")
+    p.add_argument("--client-gc", choices=("freeze", "default"), default="freeze",
+                   help="freeze: each client process freezes its start-up objects (gc.freeze) before the load, "
+                        "so its own full collections do not count against the emulator (default); default: leave "
+                        "Python's collector as it is")
     p.add_argument("--stall-ms", type=float, default=5.0,
                    help="the emulator logs UDP replies, lock holds and GC pauses longer than this (0: off)")
     p.add_argument("--show-stalls", type=int, default=10, help="stall-log lines to print (the last ones)")

@@ -3,21 +3,52 @@ runs under its own Python with protobuf 3.20) drive the emulator with the same l
 the same way.
 
 - ``run_cyclic``: one request per slot of a fixed-rate schedule (1 kHz by default), each with its
-  own timeout. A slot is *answered* when its reply came back; a *timeout* when it was sent and not
-  answered within the timeout; *skipped* when the loop was already a whole period past it (after a
-  slow reply or a stall) and did not send it (no bursts to catch up, as a cyclic controller does);
-  *late* when its reply came more than ``late_s`` after the slot's due time.
+  own timeout; a slot's deadline is ``late_s`` after its due time. A slot is *answered* when its
+  reply came back, *late* when that was after its deadline, a *timeout* when it was sent and not
+  answered within the timeout, *skipped* when its deadline had passed before the loop could send it
+  (after a slow reply or a stall; slots still within their deadline are sent at once, one after
+  the other). Late and skipped slots are the deadline misses.
 - ``CirclePattern`` + ``run_twist``: a 40 Hz planar velocity stream that keeps the tool on a slow
   circle around the table centre, steered by the latest measured position.
 """
 from __future__ import annotations
 
+import gc
 import math
 import threading
 from array import array
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Optional
+
+
+class GcPauses:
+    """This process's garbage-collection pauses while installed (``gc.callbacks``), so a client's
+    own collections are not mistaken for the emulator's stalls; ``freeze`` first moves every object
+    alive now out of the collector's reach (``gc.freeze``), as a cyclic application would after
+    start-up."""
+
+    def __init__(self, freeze: bool) -> None:
+        self.count, self.total_s, self.worst_s = 0, 0.0, 0.0
+        self._t0 = 0.0
+        if freeze:
+            gc.collect()
+            gc.freeze()
+        gc.callbacks.append(self._on_gc)
+
+    def _on_gc(self, phase: str, info: dict) -> None:
+        if phase == "start":
+            self._t0 = time.perf_counter()
+            return
+        dt = time.perf_counter() - self._t0
+        self.count += 1
+        self.total_s += dt
+        self.worst_s = max(self.worst_s, dt)
+
+    def finish(self) -> dict[str, float]:
+        if self._on_gc in gc.callbacks:
+            gc.callbacks.remove(self._on_gc)
+        return {"collections": self.count, "total_ms": self.total_s * 1e3, "worst_ms": self.worst_s * 1e3}
 
 
 def percentile(sorted_values: list[float], q: float) -> float:
@@ -75,11 +106,11 @@ def run_cyclic(call: Callable[[float], object], is_timeout: Callable[[BaseExcept
     while k < n and not (stop is not None and stop.is_set()):
         due = start + k * period
         _wait_until(due)
-        behind = int((time.perf_counter() - due) / period)
-        if behind >= 1:  # this slot (and any others already past) went by unsent
-            behind = min(behind, n - k)
-            stats.skipped += behind
-            k += behind
+        over = time.perf_counter() - due - late_s
+        if over > 0:  # this slot's deadline (and maybe later ones') went by unsent
+            missed = min(int(over / period) + 1, n - k)
+            stats.skipped += missed
+            k += missed
             continue
         t0 = time.perf_counter()
         try:
