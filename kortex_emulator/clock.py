@@ -2,7 +2,9 @@
 
 Both modes step the same ``ArmSim`` at the same fixed physics step, so a client sees the same
 trajectories; lockstep only decides *when* the steps happen. Observers registered with
-``on_advance`` (scene camera, arm-state notifications) run after each batch of steps.
+``on_advance`` (scene camera, arm-state notifications) run after each batch of steps. In real
+time the steps due are run by the clock thread, or by a reader of cyclic feedback just before it
+reads (``catch_up``), which spares the clock thread a timer wake-up per step.
 """
 from __future__ import annotations
 
@@ -15,6 +17,7 @@ log = logging.getLogger(__name__)
 
 MAX_CATCH_UP_S = 0.1  # a real-time loop that fell further behind drops the lag instead of racing
 MAX_BATCH_STEPS = 10  # real time: steps per hold of the robot lock when catching up
+READER_WAKE_S = 0.005  # real time: the clock thread's period while readers keep the physics current
 
 
 class PhysicsClock:
@@ -33,6 +36,9 @@ class PhysicsClock:
         self.on_batch: Callable[[float, int], None] | None = None
         #: the arm's state after the last batch of steps (``ArmSnapshot``), for readers that must not wait
         self.latest = arm.snapshot()
+        self._t0 = 0.0  # real time: monotonic time of step 0, and the steps run since
+        self._done = 0
+        self._reader_t = -1e9  # when a reader last caught the physics up
 
     @property
     def time(self) -> float:
@@ -43,6 +49,7 @@ class PhysicsClock:
 
     def start(self) -> None:
         if not self.lockstep:
+            self._t0, self._done = time.monotonic(), 0  # real time: steps are due from now
             self._thread = threading.Thread(target=self._run, name="emulator-physics", daemon=True)
             self._thread.start()
 
@@ -68,11 +75,17 @@ class PhysicsClock:
 
     def _step(self, n: int) -> None:
         with self.lock:
-            t0 = time.perf_counter()
-            self.arm.step(n)
-            self.steps += n
-            self.latest = self.arm.snapshot()
-            held = time.perf_counter() - t0
+            held = self._step_locked(n)
+        self._after_batch(held, n)
+
+    def _step_locked(self, n: int) -> float:
+        t0 = time.perf_counter()
+        self.arm.step(n)
+        self.steps += n
+        self.latest = self.arm.snapshot()
+        return time.perf_counter() - t0
+
+    def _after_batch(self, held: float, n: int) -> None:
         if self.on_batch is not None:
             self.on_batch(held, n)
         for fn in self._observers:
@@ -83,21 +96,50 @@ class PhysicsClock:
         with self.advanced:
             self.advanced.notify_all()
 
-    def _run(self) -> None:
-        t0 = time.monotonic()
-        done = 0
-        while not self._stop.is_set():
-            due = int((time.monotonic() - t0) / self.dt) - done
-            if due * self.dt > MAX_CATCH_UP_S:
-                self.lag_drops += 1
-                log.warning("physics fell %.0f ms behind real time; dropping the lag", due * self.dt * 1e3)
-                t0 += (due - 1) * self.dt
-                due = 1
-            while due > 0:  # a catch-up runs in short batches: the lock is free in between
+    # ------------------------------------------------------------- real time
+    def catch_up(self, reader: bool = False) -> bool:
+        """Real time: run the physics steps due by now, in batches of at most MAX_BATCH_STEPS
+        with the lock free in between. A ``reader`` (cyclic feedback) calls it before reading the
+        state: it never waits for the lock (False: taken, read the last published state) and runs
+        at most one batch; while readers keep the physics current, the clock thread wakes only
+        every READER_WAKE_S instead of every step. Lockstep, or before ``start``: nothing to do."""
+        if self._thread is None or self._stop.is_set():
+            return True
+        while True:
+            if not self.lock.acquire(blocking=not reader):
+                return False
+            try:
+                due = self._steps_due()
                 k = min(due, MAX_BATCH_STEPS)
-                self._step(k)
-                done += k
-                due -= k
-            wait = t0 + (done + 1) * self.dt - time.monotonic()  # until the next step is due
+                held = self._step_locked(k) if k > 0 else 0.0
+                self._done += max(k, 0)
+            finally:
+                self.lock.release()
+            if k > 0:
+                self._after_batch(held, k)
+            if reader:
+                self._reader_t = time.monotonic()
+                return True
+            if due <= k:
+                return True
+
+    def _steps_due(self) -> int:
+        """Steps due by now (the lock held); a lag over MAX_CATCH_UP_S is dropped, not raced."""
+        due = int((time.monotonic() - self._t0) / self.dt) - self._done
+        if due * self.dt > MAX_CATCH_UP_S:
+            self.lag_drops += 1
+            log.warning("physics fell %.0f ms behind real time; dropping the lag", due * self.dt * 1e3)
+            self._t0 += (due - 1) * self.dt
+            due = 1
+        return due
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            self.catch_up()
+            now = time.monotonic()
+            if now - self._reader_t < READER_WAKE_S:
+                wait = READER_WAKE_S
+            else:
+                wait = self._t0 + (self._done + 1) * self.dt - now  # until the next step is due
             if wait > 0:
                 time.sleep(wait)

@@ -190,11 +190,12 @@ class EmulatorCore:
         self._publish_arm_state()
 
     def robot_snapshot(self):
-        """The arm's state (``ArmSnapshot``) without waiting for the robot lock: read now when the
-        lock is free, else the state the physics clock published after its last batch of steps
-        (in real time at most a few milliseconds old). Cyclic feedback reads this, so a physics
-        batch, a command or a stalled thread holding the lock never holds up a UDP reply."""
-        if self.lock.acquire(blocking=False):
+        """The arm's state (``ArmSnapshot``) without waiting for the robot lock: in real time the
+        physics is first caught up to now; read now when the lock is free, else the state the
+        physics clock published after its last batch of steps (in real time at most a few
+        milliseconds old). Cyclic feedback reads this, so a physics batch, a command or a stalled
+        thread holding the lock never holds up a UDP reply."""
+        if self.clock.catch_up(reader=True) and self.lock.acquire(blocking=False):
             try:
                 return self.arm.snapshot()
             finally:

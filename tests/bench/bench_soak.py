@@ -62,8 +62,10 @@ class EmulatorProcess:
         if stall_ms > 0:
             cmd += ["--stall-ms", f"{stall_ms:g}"]
         env = dict(os.environ, PYTHONPATH=str(source))
+        # its own session, as a separately started service has (on Linux with autogroup scheduling,
+        # a session is also the unit of CPU fair share, so the emulator is not in the client's group)
         self.proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, env=env,
-                                     cwd=str(source))
+                                     cwd=str(source), start_new_session=True)
         self.lines: list[str] = []
         self._ready = threading.Event()
         self.url = ""
@@ -283,7 +285,7 @@ def print_result(r: RunResult, args: argparse.Namespace) -> None:
           f"{c['skipped']} skipped = {c['late_or_skipped']} ({c['late_or_skipped_pct']:.3f} %), {c['errors']} errors")
     print(f"  round trip p50 {c['rtt_p50_ms']:.2f} ms, p99 {c['rtt_p99_ms']:.2f} ms, p99.9 {c['rtt_p999_ms']:.2f} ms, "
           f"worst {c['rtt_worst_ms']:.1f} ms; longest gap between answers {c['worst_gap_ms']:.1f} ms; "
-          f"{c['achieved_hz']:.0f} Hz")
+          f"{c['achieved_hz']:.0f} Hz; client process CPU {c['client_cpu_pct']:.0f} % of one core")
     tw = r.load.get("twist") or {}
     if tw:
         print(f"  twist stream: {tw['sent']:,} sent, {tw['errors']} errors, slowest call {tw['worst_call'] * 1e3:.1f} ms, "

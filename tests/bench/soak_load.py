@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import gc
 import math
+import resource
 import threading
 from array import array
 import time
@@ -71,6 +72,7 @@ class CyclicStats:
     rtts: array = field(default_factory=lambda: array("d"))  # round trips of answered slots
     worst_gap: float = 0.0  # longest time without an answer, between consecutive answers
     wall: float = 0.0
+    cpu: float = 0.0  # CPU seconds of the whole client process (all its threads) during the run
 
     def summary(self) -> dict[str, float]:
         rtts = sorted(self.rtts)
@@ -83,6 +85,7 @@ class CyclicStats:
             "rtt_p50_ms": percentile(rtts, 0.5) * 1e3, "rtt_p99_ms": percentile(rtts, 0.99) * 1e3,
             "rtt_p999_ms": percentile(rtts, 0.999) * 1e3, "rtt_worst_ms": (rtts[-1] if rtts else math.nan) * 1e3,
             "worst_gap_ms": self.worst_gap * 1e3, "achieved_hz": self.answered / self.wall if self.wall else 0.0,
+            "client_cpu_pct": 100.0 * self.cpu / self.wall if self.wall else 0.0,
         }
 
 
@@ -100,6 +103,7 @@ def run_cyclic(call: Callable[[float], object], is_timeout: Callable[[BaseExcept
     period = 1.0 / rate_hz
     n = int(round(duration_s * rate_hz))
     stats = CyclicStats()
+    cpu0 = _process_cpu()
     start = time.perf_counter()
     last_answer = start
     k = 0
@@ -134,7 +138,13 @@ def run_cyclic(call: Callable[[float], object], is_timeout: Callable[[BaseExcept
         k += 1
     stats.slots = k
     stats.wall = time.perf_counter() - start
+    stats.cpu = _process_cpu() - cpu0
     return stats
+
+
+def _process_cpu() -> float:
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
 
 
 @dataclass

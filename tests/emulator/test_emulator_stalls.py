@@ -139,3 +139,24 @@ def test_stall_ms_is_validated():
     with pytest.raises(ValueError, match="stall_ms"):
         EmulatorConfig(stall_ms=-1.0).validate()
     assert Emulator(loopback_config(scene_port=None)).stall_log is None
+
+
+def test_a_cyclic_reader_runs_the_physics_steps_due_in_real_time(monkeypatch):
+    from kortex_emulator.clock import MAX_BATCH_STEPS, PhysicsClock
+
+    monkeypatch.setattr(PhysicsClock, "_run", lambda self: self._stop.wait())  # the clock thread idles
+    with Emulator(loopback_config(lockstep=False, scene_port=None)) as emulator:
+        router, session = _udp_client(emulator)  # CreateSession is not a cyclic read: no steps
+        try:
+            arm = emulator.core.arm
+            assert arm.time == 0.0
+            time.sleep(0.03)
+            _feedback(router)
+            assert 0.0 < arm.time <= MAX_BATCH_STEPS * arm.dt + 1e-12  # one batch per read at most
+            for _ in range(30):
+                _feedback(router)
+            assert arm.time >= 0.03  # readers alone keep the physics going
+            assert emulator.core.clock.latest.time == arm.time
+        finally:
+            session.close()
+            router.close()
