@@ -303,9 +303,13 @@ def print_result(r: RunResult, args: argparse.Namespace) -> None:
           f"{'; ' + per_min if per_min else ''}; emulator CPU {cpu:.0f} % of one core")
     print(f"  load average at the end (1/5/15 min): {' '.join(f'{v:.2f}' for v in r.load_avg)}")
     if args.stall_ms > 0:
-        print(f"  emulator stall log (> {args.stall_ms:g} ms): {len(r.stalls)} lines")
-        for line in r.stalls[-args.show_stalls:]:
+        events = [line for line in r.stalls if "stall summary" not in line]
+        summary = [line.split("stall summary: ", 1)[1] for line in r.stalls if "stall summary" in line]
+        print(f"  emulator stall log: {len(events)} events over {args.stall_ms:g} ms")
+        for line in events[-args.show_stalls:] if args.show_stalls > 0 else []:
             print(f"    {line}")
+        for part in (summary[-1].split("; ") if summary else ["no summary (did the emulator stop cleanly?)"]):
+            print(f"    {part}")
 
 
 def parse_args(argv: Optional[list[str]]) -> argparse.Namespace:

@@ -160,3 +160,12 @@ def test_a_cyclic_reader_runs_the_physics_steps_due_in_real_time(monkeypatch):
         finally:
             session.close()
             router.close()
+
+
+def test_the_command_line_sets_the_stall_threshold():
+    from kortex_emulator.cli import build_parser, config_from_args
+
+    assert config_from_args(build_parser().parse_args(["--stall-ms", "5"])).stall_ms == 5.0
+    assert config_from_args(build_parser().parse_args([])).stall_ms == 0.0
+    with pytest.raises(ValueError, match="stall_ms"):
+        config_from_args(build_parser().parse_args(["--stall-ms", "-2"]))
