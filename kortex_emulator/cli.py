@@ -56,7 +56,8 @@ def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
 def settle_gc() -> None:
     """After start-up, in the emulator's own process: collect once, then freeze what is left, so
     later collections never walk the ~40k long-lived objects of the loaded libraries (a full
-    collection over them holds every thread, the UDP replies too, for 20-40 ms)."""
+    collection over them holds every thread, the UDP replies too, for tens of ms). Not done for
+    an emulator embedded in another process, whose objects are not ours to freeze."""
     gc.collect()
     gc.freeze()
 

@@ -27,6 +27,7 @@ MAX_LINES = 2000  # warnings logged before the log only counts
 class KindStats:
     count: int = 0
     over: int = 0
+    over_s: float = 0.0  # summed length of the events over the threshold
     total_s: float = 0.0
     worst_s: float = 0.0
 
@@ -52,6 +53,7 @@ class StallLog:
             if seconds <= self.threshold_s:
                 return
             stats.over += 1
+            stats.over_s += seconds
             self._lines += 1
             emit = self._lines <= MAX_LINES
         if emit:
@@ -77,7 +79,8 @@ class StallLog:
 
     def summary(self) -> str:
         with self._lock:
-            parts = [f"{kind}: {s.count} timed, {s.over} over {self.threshold_s * 1e3:g} ms, worst "
-                     f"{s.worst_s * 1e3:.1f} ms, mean {s.total_s / max(s.count, 1) * 1e3:.3f} ms"
+            parts = [f"{kind}: {s.count} timed, {s.over} over {self.threshold_s * 1e3:g} ms (together "
+                     f"{s.over_s * 1e3:.0f} ms), worst {s.worst_s * 1e3:.1f} ms, mean "
+                     f"{s.total_s / max(s.count, 1) * 1e3:.3f} ms"
                      for kind, s in sorted(self.kinds.items())]
         return "; ".join(parts) or "nothing timed"

@@ -3,8 +3,9 @@
 Feedback is assembled from the robot state at the moment of the call, or, while the robot lock
 is taken, from the state the physics published after its last batch (``core.robot_snapshot``): a
 feedback request never waits for the physics. Commands are accepted only in LOW_LEVEL_SERVOING and
-only from the session that switched to it; actuator positions are degrees ([0, 360) as reported, any equivalent accepted) and go to ``ArmSim.low_level_command``,
-which rate-limits them so the safety limits hold whatever the client sends.
+only from the session that switched to it; actuator positions are degrees ([0, 360) as reported,
+any equivalent accepted) and go to ``ArmSim.low_level_command``, which rate-limits them so the
+safety limits hold whatever the client sends.
 """
 from __future__ import annotations
 

@@ -51,6 +51,8 @@ class Sample:
     t: float  # s since the load started
     rss_mb: float
     cpu_s: float
+    load_1min: float = 0.0  # the machine's load average then (it is shared)
+    runq_s: float = 0.0  # time the emulator's threads spent runnable but not running (waiting for a CPU)
 
 
 class EmulatorProcess:
@@ -88,7 +90,18 @@ class EmulatorProcess:
             fields = f.read().rsplit(")", 1)[1].split()
         rss_pages = int(fields[21])
         cpu = (int(fields[11]) + int(fields[12])) / TICKS
-        return Sample(t, rss_pages * PAGE_KB / 1024.0, cpu)
+        return Sample(t, rss_pages * PAGE_KB / 1024.0, cpu, os.getloadavg()[0], self._run_queue_wait())
+
+    def _run_queue_wait(self) -> float:
+        """Seconds the process's threads have waited on a run queue (Linux schedstat), all threads."""
+        total = 0
+        task_dir = Path(f"/proc/{self.proc.pid}/task")
+        for task in task_dir.iterdir():
+            try:
+                total += int((task / "schedstat").read_text().split()[1])
+            except (OSError, IndexError, ValueError):
+                pass  # a thread that just ended, or no schedstat on this kernel
+        return total / 1e9
 
     def stall_lines(self) -> list[str]:
         return [line for line in self.lines if STALL.search(line)]
@@ -283,6 +296,7 @@ def print_result(r: RunResult, args: argparse.Namespace) -> None:
     print(f"\n{r.client}: {c['answered']:,} of {c['slots']:,} cycles answered ({c['answered_pct']:.3f} %), "
           f"{c['timeouts']} timeouts at {args.timeout_ms:g} ms, {c['late']} late (> {args.late_ms:g} ms) + "
           f"{c['skipped']} skipped = {c['late_or_skipped']} ({c['late_or_skipped_pct']:.3f} %), {c['errors']} errors")
+    print(f"  of the skipped, {c['skipped_woke_late']} were the client loop waking late (its previous reply was in time)")
     print(f"  round trip p50 {c['rtt_p50_ms']:.2f} ms, p99 {c['rtt_p99_ms']:.2f} ms, p99.9 {c['rtt_p999_ms']:.2f} ms, "
           f"worst {c['rtt_worst_ms']:.1f} ms; longest gap between answers {c['worst_gap_ms']:.1f} ms; "
           f"{c['achieved_hz']:.0f} Hz; client process CPU {c['client_cpu_pct']:.0f} % of one core")
@@ -297,10 +311,12 @@ def print_result(r: RunResult, args: argparse.Namespace) -> None:
     if r.load.get("errors"):
         print(f"  client reported: {r.load['errors']}")
     s0, s1 = r.samples[0], r.samples[-1]
-    per_min = ", ".join(f"{s.t / 60:.0f} min {s.rss_mb:.1f}" for s in r.samples[1:-1])
+    per_min = ", ".join(f"{s.t / 60:.0f} min {s.rss_mb:.1f} MB (load {s.load_1min:.1f})" for s in r.samples[1:-1])
     cpu = 100.0 * (s1.cpu_s - s0.cpu_s) / max(s1.t - s0.t, 1e-9)
     print(f"  emulator RSS start {s0.rss_mb:.1f} MB, end {s1.rss_mb:.1f} MB ({s1.rss_mb - s0.rss_mb:+.1f} MB)"
           f"{'; ' + per_min if per_min else ''}; emulator CPU {cpu:.0f} % of one core")
+    print(f"  the emulator's threads waited {s1.runq_s - s0.runq_s:.1f} s in all for a CPU (runnable, not running: "
+          f"the machine's other load)")
     print(f"  load average at the end (1/5/15 min): {' '.join(f'{v:.2f}' for v in r.load_avg)}")
     if args.stall_ms > 0:
         events = [line for line in r.stalls if "stall summary" not in line]

@@ -67,6 +67,7 @@ class CyclicStats:
     answered: int = 0
     timeouts: int = 0
     skipped: int = 0
+    skipped_woke_late: int = 0  # of those: the previous reply was in time, this client's loop woke late
     late: int = 0
     errors: int = 0
     rtts: array = field(default_factory=lambda: array("d"))  # round trips of answered slots
@@ -79,7 +80,8 @@ class CyclicStats:
         n = max(self.slots, 1)
         return {
             "slots": self.slots, "answered": self.answered, "answered_pct": 100.0 * self.answered / n,
-            "timeouts": self.timeouts, "skipped": self.skipped, "late": self.late, "errors": self.errors,
+            "timeouts": self.timeouts, "skipped": self.skipped, "skipped_woke_late": self.skipped_woke_late,
+            "late": self.late, "errors": self.errors,
             "late_or_skipped": self.late + self.skipped,
             "late_or_skipped_pct": 100.0 * (self.late + self.skipped) / n,
             "rtt_p50_ms": percentile(rtts, 0.5) * 1e3, "rtt_p99_ms": percentile(rtts, 0.99) * 1e3,
@@ -105,7 +107,7 @@ def run_cyclic(call: Callable[[float], object], is_timeout: Callable[[BaseExcept
     stats = CyclicStats()
     cpu0 = _process_cpu()
     start = time.perf_counter()
-    last_answer = start
+    last_answer = last_end = start
     k = 0
     while k < n and not (stop is not None and stop.is_set()):
         due = start + k * period
@@ -114,12 +116,15 @@ def run_cyclic(call: Callable[[float], object], is_timeout: Callable[[BaseExcept
         if over > 0:  # this slot's deadline (and maybe later ones') went by unsent
             missed = min(int(over / period) + 1, n - k)
             stats.skipped += missed
+            if last_end - due <= late_s:  # not held up by a reply: the loop itself was not scheduled
+                stats.skipped_woke_late += missed
             k += missed
             continue
         t0 = time.perf_counter()
         try:
             call(timeout_s)
         except BaseException as exc:  # noqa: BLE001 - counted, the cyclic loop goes on
+            last_end = time.perf_counter()
             if is_timeout(exc):
                 stats.timeouts += 1
             elif isinstance(exc, (KeyboardInterrupt, SystemExit)):
@@ -128,7 +133,7 @@ def run_cyclic(call: Callable[[float], object], is_timeout: Callable[[BaseExcept
                 stats.errors += 1
             k += 1
             continue
-        t1 = time.perf_counter()
+        t1 = last_end = time.perf_counter()
         stats.answered += 1
         stats.rtts.append(t1 - t0)
         stats.worst_gap = max(stats.worst_gap, t1 - last_answer)

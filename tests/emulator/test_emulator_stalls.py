@@ -51,7 +51,7 @@ def test_stall_log_counts_every_event_and_logs_those_over_the_threshold(caplog):
     assert (s.count, s.over) == (2, 1) and s.worst_s == pytest.approx(0.012)
     assert stalls.kinds["physics"].over == 0
     assert [r.getMessage() for r in caplog.records] == ["stall: udp serve 12.0 ms (detail)"]
-    assert "udp serve: 2 timed, 1 over 5 ms, worst 12.0 ms" in stalls.summary()
+    assert "udp serve: 2 timed, 1 over 5 ms (together 12 ms), worst 12.0 ms" in stalls.summary()
     with pytest.raises(ValueError):
         StallLog(0.0)
 
