@@ -22,6 +22,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-scene", action="store_true", help="do not serve the scene service")
     p.add_argument("--lockstep", action="store_true", help="emulator time advances only through Scene.Advance")
     p.add_argument("--speed-limit", type=float, help="tool linear speed limit in m/s (default and maximum 0.25)")
+    p.add_argument("--marker", action="store_true",
+                   help="fit the tool with the calibration marker (a magenta cap) for neucf calibrate-arm")
     p.add_argument("--user", action="append", metavar="NAME:PASSWORD", help="accepted credentials (default admin:admin)")
     p.add_argument("--stall-ms", type=float,
                    help="log UDP replies, physics batches and GC pauses longer than this many ms (default 0: off)")
@@ -40,6 +42,8 @@ def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
         changes["scene_port"] = None
     if args.lockstep:
         changes["lockstep"] = True
+    if args.marker:
+        changes["marker"] = replace(cfg.marker, enabled=True)
     if args.user:
         creds = {}
         for item in args.user:
@@ -67,14 +71,17 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=getattr(logging, args.log_level.upper(), logging.INFO),
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     log = logging.getLogger("kortex-emulator")
+    from .emulator import Emulator
+
     try:
         cfg = config_from_args(args)
+        emulator = Emulator(cfg)  # preloads the configured zones, sequences and users, or refuses them
     except ValueError as exc:
         print(f"kortex-emulator: {exc}", file=sys.stderr)
         return 2
-    from .emulator import Emulator
-
-    emulator = Emulator(cfg)
+    stop = threading.Event()  # handlers first: a SIGTERM right after "serving" must stop it cleanly
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
     settle_gc()
     try:
         emulator.start()
@@ -83,9 +90,6 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     scene = f", scene gRPC on {cfg.host}:{emulator.scene_port}" if emulator.scene_port else ""
     log.info("serving %s%s; Ctrl-C to stop", emulator.url, scene)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
     stop.wait()
     log.info("stopping")
     emulator.stop()

@@ -14,7 +14,8 @@ from neucf_hw.kortex.server import KortexServer, ServiceTable
 from .config import EmulatorConfig
 from .core import EmulatorCore
 from .dispatcher import EmulatorDispatcher
-from .services import base_service, config_service, cyclic_service, session_service
+from .services import (base_service, config_service, configuration, cyclic_service, gripper, protection_zones,
+                       sequences, session_service, users)
 from .stalls import StallLog
 
 log = logging.getLogger(__name__)
@@ -26,13 +27,19 @@ class Emulator:
         self.config.validate()
         self.core = EmulatorCore(self.config)
         table = ServiceTable()
-        for module in (session_service, base_service, cyclic_service, config_service):
-            module.register(table, self.core)
+        try:
+            for module in (session_service, base_service, cyclic_service, config_service, gripper, configuration,
+                           protection_zones, sequences, users):
+                module.register(table, self.core)
+        except ValueError:  # a preloaded entity was refused
+            self.core.stop()
+            raise
         self.table = table
         self.stall_log = StallLog(self.config.stall_ms / 1e3) if self.config.stall_ms > 0 else None
         self.server = KortexServer(EmulatorDispatcher(table, self.core), self.config.host, self.config.port,
                                    self.config.udp_port, udp_timing=self._udp_timing if self.stall_log else None)
         self._scene_server = None
+        self._scene_servicer = None
         self.scene_port: Optional[int] = None
         self.scene = None
 
@@ -53,8 +60,8 @@ class Emulator:
             from .scene.service import serve_scene
 
             self.scene = self.core.make_scene()
-            self._scene_server, self.scene_port = serve_scene(self.core, self.scene, self.config.host,
-                                                              self.config.scene_port)
+            self._scene_server, self.scene_port, self._scene_servicer = serve_scene(
+                self.core, self.scene, self.config.host, self.config.scene_port)
         log.info("Gen3-lite emulator ready: %s (%s)", self.url, "lockstep" if self.config.lockstep else "real time")
         return self
 
@@ -78,6 +85,7 @@ class Emulator:
     def stop(self) -> None:
         if self._scene_server is not None:
             self._scene_server.stop(grace=0.5).wait(1.0)
+            self._scene_servicer.close()
         self.server.stop()
         self.core.stop()
         if self.stall_log is not None:

@@ -31,9 +31,8 @@ from typing import Sequence
 
 import cv2
 import numpy as np
+from neucf_hw.geometry import BALL_DIAMETER_CM, TABLE_SIZE_CM
 
-BALL_DIAMETER_CM = 7.5
-TABLE_SIZE_CM = (52.0, 47.0)
 
 #: BGR colours of the two beacon kinds (OpenCV hue ~ 11 for orange, ~ 57 for green).
 BALL_BGR = {"target": (20, 115, 245), "stop": (55, 170, 40)}
@@ -134,12 +133,27 @@ class RenderOptions:
 
 
 @dataclass(frozen=True)
+class Marker:
+    """A flat coloured disc facing up (the calibration cap on the tool), ``height_cm`` above the table."""
+    x_cm: float
+    y_cm: float
+    height_cm: float
+    diameter_cm: float = 4.0
+    bgr: tuple[int, int, int] = (200, 60, 210)
+
+
+@dataclass(frozen=True)
 class Scene:
     beacons: Sequence[Ball] = ()
     table_size_cm: tuple[float, float] = TABLE_SIZE_CM
     end_effector_cm: tuple[float, float] | None = None  # draws the arm silhouette when set
     arm_base_cm: tuple[float, float] = (26.0, -14.0)
     arm_width_cm: float = 6.0
+    marker: Marker | None = None  # drawn over the arm
+    #: Distance between the gripper's finger pads (cm); draws the fingers when set (with the arm).
+    gripper_gap_cm: float | None = None
+    gripper_axis_deg: float = 0.0  # direction in W along which the fingers open (0 = +x)
+    finger_pad_cm: tuple[float, float] = (1.0, 2.0)  # pad size along and across that direction
 
 
 @dataclass
@@ -150,6 +164,7 @@ class Rendered:
     beacon_cm: np.ndarray  # Nx2: each ball's resting point in W
     homography: np.ndarray = field(repr=False)  # table plane W cm -> pixel
     camera_center_cm: np.ndarray = field(repr=False)  # W, z down (so z = -height)
+    marker_px: np.ndarray | None = None  # image of the marker's centre, when the scene has one
 
 
 def table_corners_cm(table_size_cm: tuple[float, float]) -> np.ndarray:
@@ -210,6 +225,8 @@ class Renderer:
         self.gain = (1.0 + options.gradient * ((uu / w - 0.5) * math.cos(a) + (vv / h - 0.5) * math.sin(a))
                      ).astype(np.float32)
         self.background = self._background()
+        self._balls_key: tuple[Ball, ...] | None = None  # see _with_balls
+        self._balls_img, self._balls_centres = self.background, []
         self._noise_pos = self._noise_neg = None
         if options.noise_sigma > 0:
             pad = 32
@@ -333,16 +350,57 @@ class Renderer:
         col = self.options.arm_bgr
         cv2.line(img, tuple(map(int, p[0])), tuple(map(int, p[1])), col, width, cv2.LINE_AA, shift=4)
         cv2.circle(img, tuple(map(int, p[1])), int(round(0.6 * width * 16)), col, -1, cv2.LINE_AA, shift=4)
+        if scene.gripper_gap_cm is not None:
+            self._fingers(img, scene)
+
+    def _fingers(self, img: np.ndarray, scene: Scene) -> None:
+        """Two finger pads (rectangles on the table plane), gap_cm apart along the gripper axis."""
+        a = math.radians(scene.gripper_axis_deg)
+        axis, across = np.array([math.cos(a), math.sin(a)]), np.array([-math.sin(a), math.cos(a)])
+        along_cm, across_cm = scene.finger_pad_cm
+        centre = np.asarray(scene.end_effector_cm, float)
+        for side in (-1.0, 1.0):
+            c = centre + side * (scene.gripper_gap_cm / 2.0 + along_cm / 2.0) * axis
+            corners = [c + sx * along_cm / 2.0 * axis + sy * across_cm / 2.0 * across
+                       for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+            cv2.fillPoly(img, [_poly(_apply_h(self.H, np.array(corners)))], self.options.arm_bgr, cv2.LINE_AA, shift=8)
+
+    def _marker(self, img: np.ndarray, marker: Marker) -> np.ndarray:
+        """Draw the disc (exact anti-aliased coverage of its projected outline); returns the image of its centre."""
+        th = np.linspace(0.0, 2.0 * math.pi, 64, endpoint=False)
+        r = marker.diameter_cm / 2.0
+        rim = np.column_stack([marker.x_cm + r * np.cos(th), marker.y_cm + r * np.sin(th),
+                               np.full(th.shape, -marker.height_cm)])
+        centre = self.camera.project(np.array([[marker.x_cm, marker.y_cm, -marker.height_cm]]), self.table_size_cm)[0]
+        px = self.camera.project(rim, self.table_size_cm)
+        roi = self._roi(centre, float(np.max(np.linalg.norm(px - centre, axis=1))) + 3)
+        if roi is None:
+            return centre
+        x0, y0, x1, y1 = roi
+        cover = _convex_coverage(px - [x0, y0], y1 - y0, x1 - x0)[..., None]
+        col = np.array(marker.bgr, np.float32)[None, None, :] * self.gain[y0:y1, x0:x1, None]
+        sub = img[y0:y1, x0:x1].astype(np.float32)
+        img[y0:y1, x0:x1] = np.clip(sub * (1 - cover) + col * cover, 0, 255).astype(np.uint8)
+        return centre
+
+    def _with_balls(self, balls: tuple[Ball, ...]) -> tuple[np.ndarray, list[np.ndarray]]:
+        """A copy of the background with the balls and their shadows, and the balls' centre pixels.
+        The balls stay put between scene changes, so the last composite is kept and copied (the
+        same pixels as drawing them again); only the arm and the noise are drawn every frame."""
+        if self._balls_key != balls:
+            img = self.background.copy()
+            if self.options.shadows:
+                for b in balls:
+                    self._shadow(img, b)
+            self._balls_img, self._balls_centres, self._balls_key = img, [self._ball(img, b) for b in balls], balls
+        return self._balls_img.copy(), [c.copy() for c in self._balls_centres]
 
     def render(self, scene: Scene = Scene()) -> Rendered:
         if tuple(map(float, scene.table_size_cm)) != self.table_size_cm:
             raise ValueError(f"scene table {scene.table_size_cm} != renderer table {self.table_size_cm}")
-        img = self.background.copy()
-        if self.options.shadows:
-            for b in scene.beacons:
-                self._shadow(img, b)
-        centres = [self._ball(img, b) for b in scene.beacons]
+        img, centres = self._with_balls(tuple(scene.beacons))
         self._arm(img, scene)
+        marker_px = None if scene.marker is None else self._marker(img, scene.marker)
         if self._noise_pos is not None:
             h, w = self.camera.height, self.camera.width
             ox, oy = (int(v) for v in self._rng.integers(0, 32, 2))
@@ -357,6 +415,7 @@ class Renderer:
             beacon_cm=np.array([[b.x_cm, b.y_cm] for b in scene.beacons], float).reshape(-1, 2),
             homography=self.H.copy(),
             camera_center_cm=self.C.copy(),
+            marker_px=marker_px,
         )
 
 

@@ -2,10 +2,11 @@
 
 Feedback is assembled from the robot state at the moment of the call, or, while the robot lock
 is taken, from the state the physics published after its last batch (``core.robot_snapshot``): a
-feedback request never waits for the physics. Commands are accepted only in LOW_LEVEL_SERVOING and
-only from the session that switched to it; actuator positions are degrees ([0, 360) as reported,
-any equivalent accepted) and go to ``ArmSim.low_level_command``, which rate-limits them so the
-safety limits hold whatever the client sends.
+feedback request never waits for the physics. The gripper goes in its interconnect part. Commands
+are accepted only in LOW_LEVEL_SERVOING and only from the session that switched to it (or its UDP
+partner, see core); actuator positions are degrees ([0, 360) as reported, any equivalent
+accepted) and go to ``ArmSim.low_level_command``, which rate-limits them so the safety limits hold
+whatever the client sends; ``interconnect.gripper_command`` drives the gripper (services.gripper).
 """
 from __future__ import annotations
 
@@ -22,6 +23,7 @@ from neucf_hw.pb import Base_pb2, BaseCyclic_pb2, Common_pb2, Errors_pb2
 from ..core import EmulatorCore
 from ..robot.snapshot import SnapshotReader
 from .base_service import signed180, wrap360
+from .gripper import apply_low_level, fill_interconnect, low_level_command
 
 
 def _feedback_template() -> BaseCyclic_pb2.Feedback:
@@ -68,6 +70,7 @@ class CyclicService:
         q, qd = wrap360(np.degrees(snap.q)).tolist(), np.degrees(snap.qd).tolist()
         for a, position, velocity, torque in zip(fb.actuators, q, qd, snap.tau.tolist()):
             a.position, a.velocity, a.torque, a.current_motor = position, velocity, torque, abs(torque) * 0.1
+        fill_interconnect(fb.interconnect, self.core.gripper.state(snap.time), fb.frame_id)
         return fb
 
     def _command(self, conn, cmd: BaseCyclic_pb2.Command) -> None:
@@ -76,7 +79,7 @@ class CyclicService:
         if core.servoing_mode != Base_pb2.LOW_LEVEL_SERVOING:
             raise KortexError("BaseCyclic commands need LOW_LEVEL_SERVOING (Base.SetServoingMode)",
                               Errors_pb2.ERROR_DEVICE, Errors_pb2.WRONG_SERVOING_MODE)
-        if core.low_level_owner != session.id:
+        if not core.in_low_level_control(session):
             raise KortexError("another session holds low-level servoing", Errors_pb2.ERROR_DEVICE,
                               Errors_pb2.SESSION_NOT_IN_CONTROL)
         if len(cmd.actuators) != 6:
@@ -86,8 +89,11 @@ class CyclicService:
         if not all(math.isfinite(v) for v in q):
             raise KortexError("an actuator position is not a finite number", Errors_pb2.ERROR_DEVICE,
                               Errors_pb2.INVALID_PARAM)
+        gripper = low_level_command(cmd.interconnect)  # validated before anything moves
         with core.robot() as arm:
             arm.low_level_command(signed180(q))
+        if gripper is not None:
+            apply_low_level(core, gripper)
 
     def refresh(self, conn, msg):
         cmd = msg.parse(BaseCyclic_pb2.Command)

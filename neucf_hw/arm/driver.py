@@ -19,8 +19,9 @@ from dataclasses import dataclass
 from typing import Callable, Iterator, Optional, Sequence
 
 from .table import TableFrame
+from ..geometry import SPEED_LIMIT_CM_S
 
-MAX_SPEED_CM_S = 25.0
+MAX_SPEED_CM_S = SPEED_LIMIT_CM_S
 
 
 @dataclass(frozen=True)
@@ -34,6 +35,7 @@ class FeedbackSample:
     position_cm: tuple[float, float]  # tool in W
     velocity_cm_s: tuple[float, float]  # tool velocity in W
     arm_state: int
+    gripper_position: Optional[float] = None  # 0 open .. 1 closed; None: no gripper reported
 
     @property
     def speed_cm_s(self) -> float:
@@ -74,6 +76,7 @@ class ArmDriver(abc.ABC):
     table: TableFrame
     max_speed_cm_s: float = MAX_SPEED_CM_S
     margin_cm: float = 1.0
+    cyclic_transport: str = "tcp"  # "udp" where the backend has a cyclic (BaseCyclic over UDP) channel
 
     # ----------------------------------------------------------- lifecycle
     @abc.abstractmethod
@@ -148,6 +151,23 @@ class ArmDriver(abc.ABC):
     @abc.abstractmethod
     def set_velocity(self, vx_cm_s: float, vy_cm_s: float) -> tuple[float, float]:
         """Stream a planar velocity (W, cm/s); returns the velocity actually sent after the safety limits."""
+
+    def track(self, x_cm: float, y_cm: float, vx_cm_s: float = 0.0, vy_cm_s: float = 0.0) -> tuple[float, float]:
+        """Position streaming: one step toward a moving reference (W, cm) with its velocity as
+        feed-forward, v = v_ref + K (p_ref - p) (K: the backend's tracking gain), sent with
+        ``set_velocity`` and so under the same limits; the reference is kept on the table."""
+        w, h = self.table.table_size_cm
+        m = self.margin_cm
+        rx, ry = min(max(x_cm, m), w - m), min(max(y_cm, m), h - m)
+        px, py = self.tracked_position_cm()
+        k = self.track_gain_per_s
+        return self.set_velocity(vx_cm_s + k * (rx - px), vy_cm_s + k * (ry - py))
+
+    track_gain_per_s: float = 4.0
+
+    def tracked_position_cm(self) -> tuple[float, float]:
+        """The tool position ``track`` closes its loop on (a backend may serve its latest sample)."""
+        return self.position_cm()
 
     @abc.abstractmethod
     def stop(self) -> None:

@@ -18,6 +18,7 @@ from ..kortex.transport import TcpTransport, UdpTransport
 from ..pb import Base_pb2, BaseCyclic_pb2, Common_pb2, ControlConfig_pb2, Errors_pb2, ProductConfiguration_pb2
 from .driver import ArmDriver, ArmInfo, ArmLimits, FeedbackSample, MotionResult, MAX_SPEED_CM_S
 from .errors import ArmCommandError, ArmConnectionError, ArmTimeoutError, ArmMotionAborted, translate
+from .gripper import Gripper, gripper_position_from_feedback
 from .monitor import CommandMonitor
 from .table import TableFrame
 from .url import ArmUrl
@@ -60,6 +61,7 @@ class KortexArm(ArmDriver):
         self._watchdog_stop = threading.Event()
         self._watchdog = threading.Thread(target=self._watch, name="arm-watchdog", daemon=True)
         self._position_cache: tuple[float, tuple[float, float]] = (0.0, (math.nan, math.nan))
+        self.gripper = Gripper(self._call)  # arm.gripper(0.5), arm.gripper.open(), .close(), .state()
         if connect:
             self._connect()
         self._watchdog.start()
@@ -68,7 +70,8 @@ class KortexArm(ArmDriver):
     def _connect(self) -> None:
         url = self.url
         try:
-            router = Router(TcpTransport(url.host, url.port, connect_timeout=self.options.rpc_timeout_s))
+            router = Router(TcpTransport(url.host, url.port, connect_timeout=self.options.rpc_timeout_s),
+                            spin_s=self.options.spin_us * 1e-6)
         except KortexError as exc:
             raise translate(exc, f"connecting to {url.redacted()}") from None
         session = SessionManager(router)
@@ -86,7 +89,7 @@ class KortexArm(ArmDriver):
 
     def _open_udp(self) -> None:
         try:
-            udp = Router(UdpTransport(self.url.host, self.options.udp_port))
+            udp = Router(UdpTransport(self.url.host, self.options.udp_port), spin_s=self.options.spin_us * 1e-6)
             session = SessionManager(udp)
             session.create(self.url.username, self.url.password, self.options.session_timeout_ms,
                            self.options.connection_timeout_ms, timeout=min(1.0, self.options.rpc_timeout_s))
@@ -123,46 +126,61 @@ class KortexArm(ArmDriver):
         log.error("connection to %s lost: %s", self.url.redacted(), exc)
 
     def _reconnect(self) -> None:
-        """After a lost connection: reconnect (with retries) and stop the arm before anything else."""
+        """After a lost connection: reconnect (with retries) and stop the arm before anything else.
+        The back-off waits happen outside the driver's lock (other threads keep their answers);
+        a thread that finds the connection already restored by another one returns at once."""
         last: Optional[BaseException] = None
         for attempt in range(self.options.retries):
             time.sleep(0.2 * (2 ** attempt))
-            try:
-                self._teardown()
-                self._connect()
-                self._router.call(uid("Base.Stop"), timeout=self.options.rpc_timeout_s)
-                log.warning("reconnected to %s and stopped the arm", self.url.redacted())
-                return
-            except KortexError as exc:
-                last = exc
-                log.warning("reconnect attempt %d to %s failed: %s", attempt + 1, self.url.redacted(), exc)
+            with self._lock:
+                if self._router is not None and self._router.connected:
+                    return
+                try:
+                    self._teardown()
+                    self._connect()
+                    self._router.call(uid("Base.Stop"), timeout=self.options.rpc_timeout_s)
+                    log.warning("reconnected to %s and stopped the arm", self.url.redacted())
+                    return
+                except KortexError as exc:
+                    last = exc
+                    log.warning("reconnect attempt %d to %s failed: %s", attempt + 1, self.url.redacted(), exc)
         raise ArmConnectionError(
             f"lost the connection to {self.url.redacted()} and could not reconnect after "
             f"{self.options.retries} attempts ({last or self._lost})", sub_code="DEVICE_DISCONNECTED",
             hint="The arm's own watchdog stops any motion after the connection timeout; check the network")
 
+    def _live_router(self, name: str, motion: bool) -> Router:
+        """The connected router; a lost connection is restored first (and a motion is not sent on it)."""
+        with self._lock:
+            router = self._router
+        if router is not None and router.connected:
+            return router
+        self._reconnect()
+        if motion:
+            raise ArmConnectionError(
+                f"{name} not sent: the connection had been lost; it is restored and the arm was stopped",
+                sub_code="DEVICE_DISCONNECTED", hint="Re-issue the command")
+        return self._router
+
     def _call(self, name: str, request: Optional[PbMessage] = None, response_type=None,
               timeout: Optional[float] = None, motion: bool = False):
-        """One RPC with the driver's error vocabulary; reconnects after a lost connection."""
+        """One RPC with the driver's error vocabulary; reconnects after a lost connection. Every
+        failure, a second one after reconnecting included, comes out as an ArmError."""
         if self._closed:
             raise ArmConnectionError(f"{name}: the driver is closed", sub_code="DEVICE_DISCONNECTED")
         timeout = self.options.rpc_timeout_s if timeout is None else timeout
-        with self._lock:
-            if self._router is None or not self._router.connected:
-                self._reconnect()
-                if motion:
-                    raise ArmConnectionError(
-                        f"{name} not sent: the connection had been lost; it is restored and the arm was stopped",
-                        sub_code="DEVICE_DISCONNECTED", hint="Re-issue the command")
-            router = self._router
+        router = self._live_router(name, motion)
         try:
             return router.call(uid(name), request, response_type, timeout=timeout)
         except KortexConnectionError as exc:
-            with self._lock:
-                self._reconnect()
-            if motion:
-                raise ArmConnectionError(f"{name}: {exc.message}; the connection is restored and the arm was stopped",
-                                         exc.error_code, exc.sub_code, hint="Re-issue the command") from None
+            lost = exc
+        except KortexError as exc:
+            raise translate(exc, name) from None
+        self._reconnect()
+        if motion:
+            raise ArmConnectionError(f"{name}: {lost.message}; the connection is restored and the arm was stopped",
+                                     lost.error_code, lost.sub_code, hint="Re-issue the command")
+        try:
             return self._router.call(uid(name), request, response_type, timeout=timeout)
         except KortexError as exc:
             raise translate(exc, name) from None
@@ -195,6 +213,11 @@ class KortexArm(ArmDriver):
         self._teardown()
 
     # ============================================================ reading
+    @property
+    def cyclic_transport(self) -> str:
+        """Where cyclic feedback comes from: "udp" (BaseCyclic on the UDP port) or "tcp" (fallback)."""
+        return "udp" if self._udp_router is not None else "tcp"
+
     def info(self) -> ArmInfo:
         pc = self._call("Base.GetProductConfiguration", response_type=ProductConfiguration_pb2.CompleteProductConfiguration)
         count = self._call("Base.GetActuatorCount", response_type=Base_pb2.ActuatorInformation).count
@@ -268,7 +291,8 @@ class KortexArm(ArmDriver):
         return FeedbackSample(
             t=now, frame_id=fb.frame_id, tool_pose=pose, tool_twist=twist,
             joints_deg=tuple(a.position for a in fb.actuators), joint_speeds_deg_s=tuple(a.velocity for a in fb.actuators),
-            position_cm=pos, velocity_cm_s=self.table.velocity_to_table(twist[0], twist[1]), arm_state=b.active_state)
+            position_cm=pos, velocity_cm_s=self.table.velocity_to_table(twist[0], twist[1]), arm_state=b.active_state,
+            gripper_position=gripper_position_from_feedback(fb))
 
     def iter_feedback(self, rate_hz: float = 100.0, duration_s: Optional[float] = None) -> Iterator[FeedbackSample]:
         if not 0 < rate_hz <= 1000:
@@ -428,11 +452,20 @@ class KortexArm(ArmDriver):
         self._streaming = vx_cm_s != 0.0 or vy_cm_s != 0.0
         return vx_cm_s, vy_cm_s
 
-    def _keep_on_table(self, vx: float, vy: float, horizon_s: float = 0.15) -> tuple[float, float]:
-        """Zero the velocity components that would carry the tool past the table edge (with margin)."""
+    @property
+    def track_gain_per_s(self) -> float:
+        return self.options.track_gain_per_s
+
+    def tracked_position_cm(self) -> tuple[float, float]:
+        """The latest feedback sample's position when it is fresh (the caller's own, typically)."""
         t, (x, y) = self._position_cache
         if time.monotonic() - t > 0.1 or not math.isfinite(x):
-            x, y = self.position_cm()
+            return self.position_cm()
+        return x, y
+
+    def _keep_on_table(self, vx: float, vy: float, horizon_s: float = 0.15) -> tuple[float, float]:
+        """Zero the velocity components that would carry the tool past the table edge (with margin)."""
+        x, y = self.tracked_position_cm()
         w, h = self.table.table_size_cm
         m = self.margin_cm
         if (x + vx * horizon_s < m and vx < 0) or (x + vx * horizon_s > w - m and vx > 0):
@@ -469,11 +502,25 @@ class KortexArm(ArmDriver):
     def clear_faults(self) -> None:
         self._call("Base.ClearFaults")
 
+    def catch_up(self, timeout_s: float = 5.0) -> None:
+        """Return once every notification the arm sent before this call has been handled: one round
+        trip on the notifications' connection (they arrive before its answer), then their callbacks.
+        A lockstep world calls it after an advance that produced notifications, so what the arm
+        reported during the advance is known without a wall-clock wait."""
+        self.arm_state()
+        with self._lock:
+            router = self._router
+        if router is not None and not router.notifications_handled(timeout_s):
+            raise ArmTimeoutError(f"notifications not handled within {timeout_s:g} s", sub_code="METHOD_TIMEOUT")
+
     def wait_motion(self, timeout_s: float = 60.0) -> MotionResult:
         handle = self._motion_handle
         if handle is None:
             raise ArmCommandError("no motion has been started", sub_code="CONTROL_NO_ACTION")
         deadline = time.monotonic() + timeout_s
+        router = self._router
+        if router is not None and router.connected:
+            router.pump()  # a notification that came in since the last call is dispatched now
         with self._events:
             while True:
                 note = self._last_event.get(handle)

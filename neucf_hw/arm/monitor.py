@@ -3,9 +3,10 @@
 A velocity command whose change from the last one implies more than the arm's Cartesian
 acceleration limit is limited to it: the arm would saturate anyway, and a jump in the command
 (a controller's transient, a stale plan replayed after a stall) is exactly what should not
-reach an arm next to a person. The elapsed time between commands is taken as at least the arm's
-40 Hz command period, so a lockstep emulator (whose clock the driver does not see) and a real arm
-are limited alike.
+reach an arm next to a person. The change is bounded by the acceleration times the arm's 40 Hz
+command period whatever the time since the last command: the arm has already converged on the
+last command, and the new one takes effect within the next period (after a late command too).
+So a lockstep emulator (whose clock the driver does not see) and a real arm are limited alike.
 """
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ import math
 import time
 from typing import Callable
 
-from ..limits import CARTESIAN_ACCEL_CM_S2, HIGH_LEVEL_PERIOD_S
+from ..geometry import CARTESIAN_ACCEL_CM_S2, HIGH_LEVEL_PERIOD_S
 
 log = logging.getLogger(__name__)
 
@@ -41,7 +42,6 @@ class CommandMonitor:
         self.min_period_s = min_period_s
         self._clock = clock
         self._last = (0.0, 0.0)
-        self._last_t: float | None = None
         self.limited = 0  # commands limited so far
         self._logged_t = -math.inf
         self._unlogged = 0
@@ -52,18 +52,16 @@ class CommandMonitor:
 
     def reset(self, velocity: tuple[float, float] = (0.0, 0.0)) -> None:
         """The arm was stopped (or is known to move at ``velocity``): the next change counts from it."""
-        self._last, self._last_t = velocity, self._clock()
+        self._last = velocity
 
     def apply(self, v: tuple[float, float]) -> tuple[float, float]:
-        now = self._clock()
         if not self.enabled:
-            self._last, self._last_t = v, now
+            self._last = v
             return v
-        dt = self.min_period_s if self._last_t is None else max(now - self._last_t, self.min_period_s)
-        out = limit_change(v, self._last, self.accel_cm_s2 * dt)
+        out = limit_change(v, self._last, self.accel_cm_s2 * self.min_period_s)
         if out != v:
             self._note(v, out)
-        self._last, self._last_t = out, now
+        self._last = out
         return out
 
     def _note(self, asked: tuple[float, float], sent: tuple[float, float]) -> None:

@@ -10,12 +10,15 @@ Behaviour (the decisions the paper leaves open):
 - Target selection: at the first step with a present TARGET beacon, the one nearest to the
   end-effector (Euclidean, table frame; ties broken by the lower id).  A newly appearing target
   does not pre-empt the selected one.
+- Durations: the first leg takes ``first_leg_s`` (the pace setter's single-reach time) where
+  given, else T; a re-plan takes the time left of the overall budget (start + T - now), at least
+  ``min_segment_s``.
 - Re-planning: when the selected beacon disappears or its position differs from the planned
   goal by more than ``retarget_threshold_cm``, the nearest present target (to the current
-  end-effector) becomes the goal and a new cubic is planned from the current position p0 AND
-  velocity v0 (see :func:`cubic_with_initial_velocity`).  Its duration is the time left of the
-  overall budget (start + T - now), at least ``min_segment_s``.  With no present target left
-  the arm comes to a smooth stop and waits.
+  end-effector) becomes the goal and a new cubic is planned from the current position, rest to
+  rest as the paper's (``replan_from="rest"``), or from the current velocity v0 as well
+  (``replan_from="velocity"``, see :func:`cubic_with_initial_velocity`).  With no present target
+  left the arm comes to a smooth stop and waits.
 - Stop: a present STOP beacon latches a stop (removing the stop beacon does not resume).
   From the current velocity v0 (speed u0) the command follows v(tau) = v0 (1 - tau / Ts)^2 with
   Ts = max(``stop_time_s``, 2 u0 / a_max): the velocity keeps its direction and decreases
@@ -36,13 +39,14 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from neucf_hw.beacons import BeaconKind, BeaconState
+from ..beacons import BeaconKind, BeaconState
+from ..control import ControlOutput, EndEffectorState, Pace, Phase, register_controller
+from ..geometry import SPEED_LIMIT_CM_S
 
 log = logging.getLogger(__name__)
 
 Vec2 = tuple[float, float]
-
-PHASES = ("waiting", "moving", "stopping", "stopped", "reached")
+REPLAN_FROM = ("rest", "velocity")  # a re-plan starts at rest (the paper's cubic) or from the current velocity
 
 
 def cubic_time_scaling(t: float | np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -154,16 +158,6 @@ class StopProfile:
         return p, self.v0 * w**2
 
 
-@dataclass(frozen=True)
-class PolyOutput:
-    velocity_cm_s: Vec2
-    reference_cm: Vec2
-    phase: str
-    target_id: Optional[int]
-    target_cm: Optional[Vec2]
-    segment_end_s: Optional[float] = None  # when the current plan (segment or stop) ends
-
-
 def _nearest_target(beacons: Sequence[BeaconState], pos: np.ndarray) -> Optional[BeaconState]:
     cands = [b for b in beacons if b.present and b.kind is BeaconKind.TARGET]
     if not cands:
@@ -178,7 +172,7 @@ class PolynomialController:
         self,
         duration_s: float,
         *,
-        max_speed_cm_s: float = 25.0,
+        max_speed_cm_s: float = SPEED_LIMIT_CM_S,
         plan_speed_fraction: float = 0.9,
         stop_decel_cm_s2: float = 25.0,
         stop_time_s: float = 2.0,
@@ -186,6 +180,8 @@ class PolynomialController:
         reach_tolerance_cm: float = 0.5,
         retarget_threshold_cm: float = 2.0,
         min_segment_s: float = 1.0,
+        first_leg_s: Optional[float] = None,
+        replan_from: str = "rest",
     ) -> None:
         for name, val in (("duration_s", duration_s), ("max_speed_cm_s", max_speed_cm_s),
                           ("stop_decel_cm_s2", stop_decel_cm_s2), ("reach_tolerance_cm", reach_tolerance_cm),
@@ -194,6 +190,12 @@ class PolynomialController:
                 raise ValueError(f"{name} must be a finite number > 0, got {val}")
         if not 0 < plan_speed_fraction <= 1:
             raise ValueError(f"plan_speed_fraction must be in (0, 1], got {plan_speed_fraction}")
+        if first_leg_s is not None and not (first_leg_s > 0 and math.isfinite(first_leg_s)):
+            raise ValueError(f"first_leg_s must be a finite number > 0, got {first_leg_s}")
+        if replan_from not in REPLAN_FROM:
+            raise ValueError(f"replan_from must be one of {REPLAN_FROM}, got {replan_from!r}")
+        self.first_leg_s = None if first_leg_s is None else float(first_leg_s)
+        self.replan_from = replan_from
         if position_gain_per_s < 0:
             raise ValueError(f"position_gain_per_s must be >= 0, got {position_gain_per_s}")
         self.duration_s = float(duration_s)
@@ -227,7 +229,10 @@ class PolynomialController:
 
     def _plan_to(self, t: float, p: np.ndarray, v: np.ndarray, goal: BeaconState) -> None:
         assert self._start_t is not None
-        T = max(self._start_t + self.duration_s - t, self.min_segment)
+        if self._segment is None and self.first_leg_s is not None and t == self._start_t:
+            T = self.first_leg_s  # the first leg: the single reach's duration
+        else:
+            T = max(self._start_t + self.duration_s - t, self.min_segment)
         self._segment = cubic_with_initial_velocity(t, p, v, goal.table_cm, T, self.plan_speed)
         if self._segment.T > T + 1e-9:
             log.info("cubic segment to beacon %d stretched from %.2f s to %.2f s (speed limit)",
@@ -239,24 +244,22 @@ class PolynomialController:
         self._stop = StopProfile.plan(t, p, v, self.stop_decel, self.stop_time)
         self._segment = None
 
-    def _out(self, vel: np.ndarray, ref: np.ndarray, phase: str, end: Optional[float]) -> PolyOutput:
+    def _out(self, vel: np.ndarray, ref: np.ndarray, phase: Phase) -> ControlOutput:
         speed = float(np.linalg.norm(vel))
         if speed > self.max_speed:
             vel = vel * (self.max_speed / speed)
         self._last_cmd = np.asarray(vel, float)
         tgt = None if self._target_cm is None else (float(self._target_cm[0]), float(self._target_cm[1]))
-        return PolyOutput((float(vel[0]), float(vel[1])), (float(ref[0]), float(ref[1])), phase,
-                          self._target_id, tgt, end)
+        return ControlOutput((float(vel[0]), float(vel[1])), (float(ref[0]), float(ref[1])), phase,
+                             self._target_id, tgt)
 
     # -- main step ---------------------------------------------------------------------------
-    def step(
-        self,
-        beacons: Sequence[BeaconState],
-        ee_position_cm: Sequence[float],
-        ee_velocity_cm_s: Optional[Sequence[float]],
-        t: float,
-    ) -> PolyOutput:
-        pos = np.asarray(ee_position_cm, float).reshape(2)
+    def set_expected_outcome(self, beacon_id: int, value: float) -> None:
+        """The baseline picks the nearest target: expected outcomes do not enter it."""
+
+    def step(self, beacons: Sequence[BeaconState], ee: EndEffectorState, t: float) -> ControlOutput:
+        pos = np.asarray(ee.position_cm, float).reshape(2)
+        ee_velocity_cm_s = ee.velocity_cm_s
         present_stop = any(b.present and b.kind is BeaconKind.STOP for b in beacons)
 
         if present_stop and not self._stop_latched:
@@ -267,21 +270,21 @@ class PolynomialController:
         if self._stop is not None:
             ref, vel = self._stop.state(t)
             if t >= self._stop.t_end:
-                phase = "stopped" if self._stop_latched else "waiting"
+                phase = Phase.STOPPED if self._stop_latched else Phase.WAITING
                 if not self._stop_latched:  # target lost: ready to take a new one
                     self._stop = None
                     self._target_id = self._target_cm = None
-                return self._out(np.zeros(2), ref, phase, None)
-            return self._out(vel, ref, "stopping", self._stop.t_end)
+                return self._out(np.zeros(2), ref, phase)
+            return self._out(vel, ref, Phase.STOPPING)
 
         if self._stop_latched:  # stop before any motion
-            return self._out(np.zeros(2), pos, "stopped", None)
+            return self._out(np.zeros(2), pos, Phase.STOPPED)
 
         by_id = {b.id: b for b in beacons}
         if self._segment is None:
             goal = _nearest_target(beacons, pos)
             if goal is None:
-                return self._out(np.zeros(2), pos, "waiting", None)
+                return self._out(np.zeros(2), pos, Phase.WAITING)
             if self._start_t is None:
                 self._start_t = t
             self._plan_to(t, pos, self._velocity_state(ee_velocity_cm_s), goal)
@@ -298,9 +301,9 @@ class PolynomialController:
                     log.info("target %s lost at t=%.3f s, no other target: stopping", self._target_id, t)
                     self._begin_stop(t, pos, v)
                     ref, vel = self._stop.state(t)
-                    return self._out(vel, ref, "stopping", self._stop.t_end)
+                    return self._out(vel, ref, Phase.STOPPING)
                 log.info("re-planning at t=%.3f s: beacon %s -> %d", t, self._target_id, goal.id)
-                self._plan_to(t, pos, v, goal)
+                self._plan_to(t, pos, v if self.replan_from == "velocity" else np.zeros(2), goal)
 
         seg = self._segment
         assert seg is not None
@@ -309,6 +312,17 @@ class PolynomialController:
         if t >= seg.t_end:
             if self._reached or float(np.linalg.norm(err)) <= self.tol:
                 self._reached = True
-                return self._out(np.zeros(2), ref, "reached", None)
-            return self._out(self.kp * err, ref, "moving", seg.t_end)
-        return self._out(vff + self.kp * err, ref, "moving", seg.t_end)
+                return self._out(np.zeros(2), ref, Phase.REACHED)
+            return self._out(self.kp * err, ref, Phase.MOVING)
+        return self._out(vff + self.kp * err, ref, Phase.MOVING)
+
+
+def _make(seed: int, pace: Pace, params: object) -> PolynomialController:
+    """The baseline runs in the pace setter's operating time (4 s when none is given), its first
+    leg in the pace setter's single-reach time; a re-plan is rest to rest, as the paper's cubic
+    (``params="velocity"`` re-plans from the current velocity instead)."""
+    replan = params if params in REPLAN_FROM else "rest"
+    return PolynomialController(duration_s=pace.duration_s or 4.0, first_leg_s=pace.first_leg_s, replan_from=replan)
+
+
+register_controller("polynomial", _make)

@@ -7,6 +7,7 @@ the three argparse subcommands, each with ``set_defaults(handler=...)`` where
 from __future__ import annotations
 
 import argparse
+import sys
 import json
 import signal
 import threading
@@ -21,9 +22,10 @@ from .annotate import draw_beacons, draw_calibration
 from .calibration import CORNER_ORDER, Calibration, calibrate_from_corners, load_calibration, save_calibration
 from .corners import find_table_corners
 from .detect import BeaconDetector, DetectorConfig, colors_with, parse_hsv_range
-from .errors import CameraError
-from .sources import read_one
+from .errors import CalibrationError, CameraError
+from .sources import open_source, read_one
 from .tracking import BeaconTracker
+from ..geometry import TABLE_SIZE_CM
 
 
 def parse_corners(text: str) -> np.ndarray:
@@ -69,7 +71,7 @@ def summary(cal: Calibration) -> str:
 
 
 def calibrate(source: str | None = None, image: str | Path | None = None, corners: str | None = None,
-              auto: bool = False, table: Sequence[float] = (52.0, 47.0), out: str | Path = "calib/default.yaml",
+              auto: bool = False, table: Sequence[float] = TABLE_SIZE_CM, out: str | Path = "calib/default.yaml",
               focal_px: float | None = None, camera_height_cm: float | None = None,
               name: str | None = None) -> str:
     """Calibrate from one frame (of a source URL or an image file); write out and an annotated PNG."""
@@ -84,16 +86,33 @@ def calibrate(source: str | None = None, image: str | Path | None = None, corner
         c, note = confirm_corners(find_table_corners(img), parse_corners(corners))
     else:
         c = parse_corners(corners) if corners is not None else find_table_corners(img)
+    principal = None
     if source is not None and source.startswith("emulator://") and focal_px is None and camera_height_cm is None:
-        focal_px, camera_height_cm = _emulator_camera(source)
+        with open_source(source) as src:  # the virtual camera's own intrinsics: parallax correction
+            focal_px, principal, camera_height_cm = src.focal_px, src.principal_point, src.camera_height_cm
     out_p = Path(out)
     cal = calibrate_from_corners(c, table, (img.shape[1], img.shape[0]),
                                  source=source if source is not None else str(image),
-                                 name=name or out_p.stem, focal_px=focal_px, camera_height_cm=camera_height_cm)
+                                 name=name or out_p.stem, focal_px=focal_px, principal_point=principal,
+                                 camera_height_cm=camera_height_cm,
+                                 table_to_base=_kept_table_to_base(out_p))
     save_calibration(cal, out_p)
     png = out_p.with_suffix(".png")
     cv2.imwrite(str(png), draw_calibration(img, cal))
     return summary(cal) + note + f"\nwrote {out_p} and {png}"
+
+
+def _kept_table_to_base(out: Path):
+    """The table_to_base block of the file being replaced (the arm's calibration outlives a new
+    camera calibration); None when there is no such file or block."""
+    if not out.is_file():
+        return None
+    from ..datafile import read_data_file
+    from .calibration import _validate_table_to_base
+
+    data = read_data_file(out, "calibration file", CalibrationError)
+    block = data.get("table_to_base") if isinstance(data, dict) else None
+    return None if block is None else _validate_table_to_base(block)
 
 
 CONFIRM_TOLERANCE_PX = 10.0
@@ -117,21 +136,6 @@ def confirm_corners(found: np.ndarray, given: np.ndarray, tolerance_px: float = 
                          f"check the corner order or give corners only")
     note = f"\nautomatic corners confirmed: within {diff.max():.1f} px of yours (tolerance {tolerance_px:g} px)"
     return found[:n], note
-
-
-def _emulator_camera(source: str) -> tuple[float | None, float | None]:
-    """The virtual camera's focal length and height, so its calibration corrects parallax."""
-    try:
-        import grpc
-
-        from ..pb import neucf_scene_pb2 as pb, neucf_scene_pb2_grpc as pbg
-
-        target = source.split("://", 1)[1].split("?", 1)[0]
-        with grpc.insecure_channel(target) as channel:
-            info = pbg.SceneStub(channel).GetCameraInfo(pb.Empty(), timeout=5.0)
-        return (info.focal_px or None), (info.camera_height_cm or None)
-    except Exception:  # an older emulator: calibrate without parallax correction
-        return None, None
 
 
 def detect(image: str | Path, calib: str | Path | Calibration, as_json: bool = False,
@@ -198,12 +202,19 @@ def _config(args: argparse.Namespace) -> DetectorConfig:
     return DetectorConfig(colors=colors_with(over))
 
 
+def _fail(message: object, code: int) -> int:
+    """One line on stderr (so ``--json > file`` stays valid), no traceback."""
+    print(f"neucf: {message}", file=sys.stderr)
+    return code
+
+
 def _run(fn: Any, *a: Any, **kw: Any) -> int:
     try:
         print(fn(*a, **kw))
-    except (CameraError, ValueError, OSError) as e:
-        print(f"error: {e}")
-        return 1
+    except ValueError as e:  # bad input: a file, a corner list, a colour range
+        return _fail(e, 2)
+    except (CameraError, OSError) as e:
+        return _fail(e, 1)
     return 0
 
 
@@ -216,17 +227,18 @@ def _cmd_detect(args: argparse.Namespace) -> int:
     try:
         cfg = _config(args)
     except ValueError as e:
-        print(f"error: {e}")
-        return 1
-    return _run(detect, args.image, args.calib, as_json=args.json, config=cfg, annotated=args.annotated)
+        return _fail(e, 2)
+    image = args.image_opt or args.image
+    if image is None:
+        return _fail("detect needs an image (positional or --image FILE)", 2)
+    return _run(detect, image, args.calib, as_json=args.json, config=cfg, annotated=args.annotated)
 
 
 def _cmd_serve(args: argparse.Namespace) -> int:
     try:
         cfg = _config(args)
     except ValueError as e:
-        print(f"error: {e}")
-        return 1
+        return _fail(e, 2)
     return _run(serve, args.source, args.calib, port=args.port, host=args.host, config=cfg)
 
 
@@ -244,14 +256,15 @@ def add_arguments(subparsers: Any) -> None:
     p.add_argument("--corners", help="'u,v;u,v;u,v[;u,v]': bottom-right (W origin), bottom-left, top-left[, top-right]; "
                                      "with --auto: rough corners that confirm the automatic ones")
     p.add_argument("--auto", action="store_true", help="find the table corners automatically")
-    p.add_argument("--table", type=_table, default=(52.0, 47.0), help="table size WxH cm (default 52x47)")
+    p.add_argument("--table", type=_table, default=TABLE_SIZE_CM, help="table size WxH cm (default 52x47)")
     p.add_argument("--out", type=Path, default=Path("calib/default.yaml"), help="output .yaml or .json")
     p.add_argument("--focal-px", type=float, help="camera focal length in pixels (enables parallax correction)")
     p.add_argument("--camera-height-cm", type=float, help="camera height above the table (parallax correction)")
     p.set_defaults(handler=_cmd_calibrate)
 
     p = subparsers.add_parser("detect", help="detect beacons in an image")
-    p.add_argument("image", help="image file (or a source URL: its first frame)")
+    p.add_argument("image", nargs="?", help="image file (or a source URL: its first frame)")
+    p.add_argument("--image", dest="image_opt", help="the same, as an option")
     p.add_argument("--calib", required=True, type=Path, help="calibration file")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.add_argument("--annotated", type=Path, help="write an annotated image here")

@@ -52,6 +52,10 @@ class FrameSource(abc.ABC):
     def close(self) -> None:
         pass
 
+    def discard_queued(self) -> None:
+        """Drop frames captured before now, so the next read shows the scene as it is (a live source
+        may hold several; file sources hold none)."""
+
     def __enter__(self) -> "FrameSource":
         return self
 
@@ -153,6 +157,20 @@ class V4L2Source(FrameSource):
         f = Frame(img, t, self._index)
         self._index += 1
         return f
+
+    def discard_queued(self, limit_s: float = 1.0) -> None:
+        """Grab (without decoding) the driver's queued frames: at least its buffer count, and until a
+        grab has to wait for the next frame."""
+        queued = max(int(self._cap.get(cv2.CAP_PROP_BUFFERSIZE) or 0), 4)
+        period = 1.0 / self.fps if self.fps > 0 else 1.0 / 30.0
+        end, grabbed = time.monotonic() + limit_s, 0
+        while time.monotonic() < end:
+            t0 = time.monotonic()
+            if not self._cap.grab():
+                raise SourceError(f"camera {self.device} returned no frame (unplugged?)")
+            grabbed += 1
+            if grabbed >= queued and time.monotonic() - t0 >= 0.5 * period:
+                return
 
     def close(self) -> None:
         self._cap.release()
@@ -256,7 +274,7 @@ def _open_file(url: str, path: str, query: str) -> FrameSource:
 
 # -- emulator --------------------------------------------------------------------------------
 
-EMULATOR_FORM = "emulator://HOST:PORT?encoding=jpeg|png|raw&mode=poll|stream&timeout_s=5"
+EMULATOR_FORM = "emulator://HOST:PORT?encoding=jpeg|png|raw|shm&mode=poll|stream&timeout_s=5"
 
 
 def decode_camera_frame(width: int, height: int, encoding: int, data: bytes) -> np.ndarray:
@@ -284,7 +302,7 @@ class EmulatorSource(FrameSource):
 
         from ..pb import neucf_scene_pb2 as pb, neucf_scene_pb2_grpc as pbg
 
-        enc = {"jpeg": pb.JPEG, "png": pb.PNG, "raw": pb.RAW_BGR}
+        enc = {"jpeg": pb.JPEG, "png": pb.PNG, "raw": pb.RAW_BGR, "shm": pb.SHARED_MEMORY}
         if encoding not in enc:
             raise ValueError(f"encoding {encoding!r} in {url!r}; expected {EMULATOR_FORM}")
         if mode not in ("poll", "stream"):
@@ -302,7 +320,25 @@ class EmulatorSource(FrameSource):
                               f"{e.details() or ''}".strip()) from None
         self.width, self.height, self.fps = info.width, info.height, info.fps
         self.table_corners_px = [(p.u, p.v) for p in info.table_corners_px]
+        self.focal_px = info.focal_px or None  # pinhole intrinsics, where the emulator gives them
+        self.principal_point = (info.principal_u, info.principal_v) if info.focal_px else None
+        self.camera_height_cm = info.camera_height_cm or None
         self._stream: Any = None
+        self._ring: Any = None  # RingReader, for encoding=shm (an emulator on this host)
+
+    @property
+    def request(self):
+        """The FrameRequest this source sends (also for frames that come with a lockstep Advance)."""
+        return self._request
+
+    def calibration(self, name: str = "emulator"):
+        """The virtual camera's calibration from its ground-truth corners and full intrinsics
+        (parallax correction included): the operator's calibration step, done exactly."""
+        from .calibration import calibrate_from_corners
+
+        return calibrate_from_corners(self.table_corners_px, resolution=(self.width, self.height), source=self.url,
+                                      name=name, focal_px=self.focal_px, principal_point=self.principal_point,
+                                      camera_height_cm=self.camera_height_cm)
 
     def read(self) -> Frame | None:
         try:
@@ -318,12 +354,43 @@ class EmulatorSource(FrameSource):
             if e.code() == self._grpc.StatusCode.CANCELLED:
                 return None
             raise SourceError(f"emulator frame request failed: {e.code().name} {e.details() or ''}".strip()) from None
-        img = decode_camera_frame(msg.width, msg.height, msg.encoding, msg.data)
+        return self.frame_of(msg)
+
+    def frame_of(self, msg) -> Frame:
+        """A Frame from a neucf.scene.CameraFrame (pixels inline, or in the emulator's shared memory)."""
+        if msg.HasField("shared_memory"):
+            img = self._shared_pixels(msg).reshape(msg.height, msg.width, 3)
+        else:
+            img = decode_camera_frame(msg.width, msg.height, msg.encoding, msg.data)
         return Frame(img, float(msg.time_s), int(msg.index))
+
+    def discard_queued(self) -> None:
+        """In stream mode, end the stream (its frames may have queued in transit); the next read
+        starts a new one. Polled frames are rendered on request, so there is nothing to drop."""
+        if self._stream is not None:
+            self._stream.cancel()
+            self._stream = None
+
+    def _shared_pixels(self, msg) -> np.ndarray:
+        from ..frame_ring import RingReader
+
+        slot = msg.shared_memory
+        if slot.size != msg.width * msg.height * 3:
+            raise SourceError(f"shared-memory frame has {slot.size} bytes, expected {msg.width}x{msg.height}x3")
+        self._ring = self._ring or RingReader()
+        try:
+            return self._ring.read(slot.path, slot.offset, slot.size, msg.index)
+        except OSError as e:
+            raise SourceError(f"cannot open the emulator's shared frame memory {slot.path} ({e.strerror}): "
+                              f"encoding=shm needs the emulator on this host; use encoding=raw") from None
+        except LookupError as e:
+            raise SourceError(str(e)) from None
 
     def close(self) -> None:
         if self._stream is not None:
             self._stream.cancel()
+        if self._ring is not None:
+            self._ring.close()
         self._channel.close()
 
 

@@ -6,7 +6,10 @@
 One line per check (PASS / FAIL / SKIP and the reason); the exit code is 1 when a check failed.
 Checks run in order; one whose prerequisite did not pass is skipped and names what it needs.
 Motions are small and slow: Home, a 4 cm square at 3 cm/s around the table centre (approached at
-10 cm/s), and a 5 cm/s velocity stream that is stopped. Motions in the table frame need the lab's
+10 cm/s), a 5 cm/s velocity stream that is stopped, the gripper through its whole stroke and back
+(keep the fingers clear), and ``calibrate-arm --check``: three points at 5 cm/s around the table
+centre where the camera must see the tool's marker within 5 mm of where the arm says it is.
+Motions in the table frame need the lab's
 calibration (``--calib`` with a ``table_to_base`` block); without it, on a real arm, they are skipped.
 """
 from __future__ import annotations
@@ -21,7 +24,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any, Callable, Optional, TextIO
 
 from ..arm import ArmDriver, ArmError, TableFrame, TableFrameError, load_table_frame, open_arm, parse_arm_url
-from ..arm.table import TABLE_SIZE_CM
+from ..geometry import SPEED_LIMIT_M_S
 from ..arm.url import ArmUrl
 
 SQUARE_SIDE_CM = 4.0
@@ -35,6 +38,8 @@ CORNER_TOL_CM = 0.2
 CAMERA_SECONDS = 1.5
 MIN_RATE_FRACTION = 0.8  # frames per second, of the source's nominal rate
 DRY_RUN_BEACON = ("target", 27.0, 35.0)
+ARM_CAMERA_SPEED_CM_S = 5.0
+GRIPPER_TIMEOUT_S = 10.0
 
 
 class CheckFailed(Exception):
@@ -94,9 +99,12 @@ class Bringup:
             _Check("home", "Home", self.check_home, motion_needs),
             _Check("square", "square", self.check_square, ("home",), skip_reason=self._table_missing),
             _Check("stop", "stop", self.check_stop, ("home",), skip_reason=self._table_missing),
+            _Check("gripper", "gripper", self.check_gripper, ("arm_state", "servoing")),
             _Check("camera", "camera frames", self.check_camera,
                    skip_reason=lambda: None if self.camera_url else "no --camera given"),
             _Check("beacons", "beacons", self.check_beacons, ("camera", "calibration")),
+            _Check("arm_camera", "arm vs camera", self.check_arm_camera, ("home", "camera", "calibration"),
+                   skip_reason=self._table_missing),
         ]
 
     def _table_missing(self) -> Optional[str]:
@@ -156,7 +164,8 @@ class Bringup:
         from ..camera.calibration import load_calibration
 
         if self.calib_path is None:  # dry run: the emulator's placement and camera
-            self.table = TableFrame(**self._emulator_table()) if self.emulator is not None else TableFrame()
+            # the placement the emulator was configured with (its configuration, not its insides)
+            self.table = self.emulator.config.table_frame() if self.emulator is not None else TableFrame()
             self.camera_calib = self._emulator_camera_calibration()
             return "dry run: the emulator's table placement" + (
                 "; camera calibration from the virtual camera's table corners" if self.camera_calib else "")
@@ -183,28 +192,13 @@ class Bringup:
             raise CheckFailed(f"{self.calib_path}: " + "; ".join(parts))
         return f"{self.calib_path}: " + "; ".join(parts)
 
-    def _emulator_table(self) -> dict[str, Any]:
-        t = self.emulator.core.table
-        matrix = getattr(t, "matrix", None)
-        kwargs: dict[str, Any] = {}
-        if matrix is not None:
-            kwargs["matrix"] = matrix
-        plane = getattr(t, "plane_z", None)
-        if plane is not None:
-            kwargs["plane_z_m"] = float(plane)
-        return kwargs
-
     def _emulator_camera_calibration(self) -> Any:
         if self.emulator is None or self.emulator.scene_port is None:
             return None
-        from ..camera.calibration import calibrate_from_corners
         from ..camera.sources import open_source
 
         with open_source(f"emulator://127.0.0.1:{self.emulator.scene_port}") as src:
-            corners, size = src.table_corners_px, (src.width, src.height)
-        cam = self.emulator.config.camera
-        return calibrate_from_corners(corners, TABLE_SIZE_CM, size, name="dry-run",
-                                      camera_height_cm=cam.height_above_table_m * 100.0)
+            return src.calibration(name="dry-run")
 
     def check_tcp(self) -> str:
         assert self.url is not None
@@ -225,32 +219,14 @@ class Bringup:
                 f"(session timeout {self.url.options.session_timeout_ms} ms)")
 
     def check_udp(self) -> str:
-        from ..kortex.errors import KortexError
-        from ..kortex.ids import uid
-        from ..kortex.router import Router
-        from ..kortex.session import SessionManager
-        from ..kortex.transport import UdpTransport
-        from ..pb import BaseCyclic_pb2
-
-        assert self.url is not None
-        o = self.url.options
-        router = None
-        try:
-            router = Router(UdpTransport(self.url.host, o.udp_port))
-            session = SessionManager(router)
-            session.create(self.url.username, self.url.password, o.session_timeout_ms, o.connection_timeout_ms,
-                           timeout=1.0)
-            t0 = time.monotonic()
-            router.call(uid("BaseCyclic.RefreshFeedback"), None, BaseCyclic_pb2.Feedback, timeout=1.0)
-            ms = (time.monotonic() - t0) * 1e3
-            session.close(timeout=0.5)
-        except KortexError as exc:
-            raise CheckFailed(f"no UDP session on {self.url.host}:{o.udp_port} ({exc}); cyclic feedback would "
-                              f"fall back to TCP: check that UDP port {o.udp_port} is not filtered") from None
-        finally:
-            if router is not None:
-                router.close()
-        return f"UDP session on port {o.udp_port}, RefreshFeedback answered in {ms:.1f} ms"
+        assert self.url is not None and self.arm is not None
+        port = self.url.options.udp_port
+        if self.arm.cyclic_transport != "udp":
+            raise CheckFailed(f"no UDP session on {self.url.host}:{port}; cyclic feedback falls back to TCP: "
+                              f"check that UDP port {port} is not filtered")
+        t0 = time.monotonic()
+        self.arm.feedback()
+        return f"UDP session on port {port}, cyclic feedback answered in {(time.monotonic() - t0) * 1e3:.1f} ms"
 
     def check_product(self) -> str:
         info = self.arm.info()
@@ -280,8 +256,8 @@ class Bringup:
         lim = self.arm.limits()
         self.data = asdict(lim)
         problems = []
-        if not 0 < lim.twist_linear_m_s <= 0.25 + 1e-6:
-            problems.append(f"Cartesian linear limit {lim.twist_linear_m_s:.3f} m/s outside (0, 0.25]")
+        if not 0 < lim.twist_linear_m_s <= SPEED_LIMIT_M_S + 1e-6:
+            problems.append(f"Cartesian linear limit {lim.twist_linear_m_s:.3f} m/s outside (0, {SPEED_LIMIT_M_S}]")
         if not lim.twist_angular_deg_s > 0:
             problems.append(f"Cartesian angular limit {lim.twist_angular_deg_s:g} deg/s")
         if len(lim.joint_speeds_deg_s) != 6 or min(lim.joint_speeds_deg_s, default=0) <= 0:
@@ -381,6 +357,23 @@ class Bringup:
         return (f"streamed {STOP_TEST_SPEED_CM_S:g} cm/s (reached {reached:.2f}), stop() brought it below "
                 f"{REST_CM_S:g} cm/s in {stopped_after:.2f} s over {travel * 10:.1f} mm")
 
+    def check_gripper(self) -> str:
+        """The fingers go to the far end of the stroke and back, each within 1 % of the target."""
+        g = self.arm.gripper
+        start = g.state().position
+        far = 0.0 if start >= 0.5 else 1.0
+        there = g(far, timeout_s=GRIPPER_TIMEOUT_S)
+        back = g(start, timeout_s=GRIPPER_TIMEOUT_S)
+        self.data = {"start": start, "far": far, "far_reached": there.position, "back": back.position,
+                     "seconds": [there.seconds, back.seconds]}
+        for result, target in ((there, far), (back, start)):
+            if not result.reached:
+                raise CheckFailed(f"the gripper stopped at {result.position:.3f} on its way to {target:.2f}: is "
+                                  f"something between the fingers or in their way?")
+        name = "open" if far == 0.0 else "closed"
+        return (f"{name} ({there.position:.3f}) in {there.seconds:.2f} s and back to {back.position:.3f} in "
+                f"{back.seconds:.2f} s")
+
     def check_camera(self) -> str:
         from ..camera.sources import open_source
 
@@ -427,6 +420,32 @@ class Bringup:
                          for d in best)
         return f"{len(best)} beacon(s) in the last frames: {seen}"
 
+    def check_arm_camera(self) -> str:
+        """``neucf calibrate-arm --check``: the camera sees the tool's marker where the arm says it is."""
+        from ..camera.arm_calibration import (MarkerSampler, Plan, RealTime, check_plane_scale, check_points,
+                                              check_start, run_check, table_box)
+        from ..camera.errors import ArmCalibrationError
+        from ..camera.sources import open_source
+        from ..datafile import read_data_file
+
+        if self.camera_calib is None:
+            raise CheckFailed("no camera calibration in the --calib file")
+        block = read_data_file(self.calib_path, "calibration file").get("arm_calibration") if self.calib_path else None
+        height = self.emulator.config.marker.offset_m * 100.0 if self.emulator is not None and block is None else None
+        scale, source = check_plane_scale(self.camera_calib, block, height, given_by="the dry run's emulator")
+        table = self.arm.table
+        plan = Plan(check_points(table), table_box(table), ARM_CAMERA_SPEED_CM_S, table.tool_theta_deg)
+        try:
+            with open_source(self.camera_url) as src:
+                check_start(self.arm, plan.box)
+                outcome = run_check(self.arm, MarkerSampler(src, self.camera_calib), plan, RealTime(), table, scale)
+        except ArmCalibrationError as exc:
+            raise CheckFailed(str(exc)) from None
+        self.data = {"errors_cm": outcome.errors_cm.tolist(), "max_cm": outcome.max_cm, "plane_scale": scale}
+        if not outcome.ok:
+            raise CheckFailed(f"{outcome.summary()}: run neucf calibrate-arm")
+        return f"{outcome.summary()}; {source}"
+
 
 def _fmt(values, digits: int) -> str:
     return "[" + ", ".join(f"{v:.{digits}f}" for v in values) + "]"
@@ -439,7 +458,12 @@ def _line(r: CheckResult) -> str:
 def _start_dry_run_emulator(calib: Optional[str]):
     from kortex_emulator.emulator import Emulator, loopback_config
 
-    overrides: dict[str, Any] = {"lockstep": False}
+    from kortex_emulator.config import CameraConfig, MarkerConfig
+
+    # a 960x540 virtual camera at 15 fps: the checks are the same, and rendering it keeps up on a
+    # loaded host (1080p at 30 fps did not, and the camera check then failed for the host's sake)
+    overrides: dict[str, Any] = {"lockstep": False, "marker": MarkerConfig(enabled=True),
+                                 "camera": CameraConfig(width=960, height=540, fps=15.0)}
     if calib:  # emulate an arm placed as the calibration says, so the table frame is the same
         try:
             t = load_table_frame(calib)

@@ -8,18 +8,24 @@ from __future__ import annotations
 
 import logging
 import time
+from dataclasses import replace
 from typing import Optional
 
 from ..arm import ArmDriver, open_arm
+from ..arm.monitor import CommandMonitor
 from ..beacons import BeaconState
+from .lockstep import LockstepExchange
 from .scenarios import BeaconEvent
 
 log = logging.getLogger(__name__)
+
+LOCKSTEP_WATCHDOG_MS = 60_000
 
 
 class World:
     arm: ArmDriver
     camera_fps: float = 15.0
+    last_frame = None  # the camera frame the latest beacon states came from (read by the live view)
 
     def now(self) -> float:
         raise NotImplementedError
@@ -43,49 +49,53 @@ class World:
 class EmulatorWorld(World):
     """kortex_emulator in lockstep: time advances only when the runner waits."""
 
-    def __init__(self, arm_url: str, scene_target: str, camera_fps: float = 15.0, encoding: str = "raw") -> None:
+    def __init__(self, arm_url: str, scene_target: str, camera_fps: float = 15.0, encoding: str = "auto") -> None:
         import grpc
 
-        from ..camera.calibration import calibrate_from_corners
         from ..camera.pipeline import BeaconPipeline
         from ..camera.sources import open_source
         from ..pb import neucf_scene_pb2 as pb, neucf_scene_pb2_grpc as pbg
 
         self._pb = pb
+        self.scene_target = scene_target
         self._channel = grpc.insecure_channel(scene_target, options=[("grpc.max_receive_message_length", 64 << 20)])
         self.scene = pbg.SceneStub(self._channel)
         state = self.scene.GetState(pb.Empty(), timeout=5.0)
         if not state.lockstep:
             raise ValueError("EmulatorWorld needs an emulator started with --lockstep")
         self.camera_fps = camera_fps
+        if encoding == "auto":  # frames through shared memory when the emulator is on this host
+            encoding = "shm" if scene_target.rsplit(":", 1)[0] in ("127.0.0.1", "localhost") else "raw"
         self.source = open_source(f"emulator://{scene_target}?encoding={encoding}")
-        info = self.scene.GetCameraInfo(pb.Empty(), timeout=5.0)
-        corners = [(p.u, p.v) for p in info.table_corners_px]
-        # the operator's calibration step, with the corners and camera the virtual camera reports
-        self.calib = calibrate_from_corners(
-            corners, resolution=(info.width, info.height), source=f"emulator://{scene_target}",
-            focal_px=info.focal_px or None, principal_point=(info.principal_u, info.principal_v) if info.focal_px else None,
-            camera_height_cm=info.camera_height_cm or None)
+        self.calib = self.source.calibration()  # the operator's calibration step, done exactly
         self._pipeline_cls = BeaconPipeline
         self.pipeline = BeaconPipeline(self.calib)
-        self.arm = open_arm(arm_url)
+        # lockstep: emulated time stands still between the runner's steps, however long the host
+        # takes, so the driver's wall-clock watchdog must not stop the arm in between
+        self.arm = open_arm(arm_url + ("&" if "?" in arm_url else "?") + f"watchdog_ms={LOCKSTEP_WATCHDOG_MS}")
+        # the command monitor's elapsed time between commands is the arm's (emulator) time, not the
+        # host's, so how loaded the host is cannot change what is sent
+        self.arm.monitor = CommandMonitor(self.arm.monitor.accel_cm_s2, clock=self.now)
         self._last_frame_t = -1e9
         self._states: list[BeaconState] = []
         self._time = state.time_s  # emulator time moves only in wait(), so it is known here
+        self._lockstep = LockstepExchange(self, state)
 
     def now(self) -> float:
         return self._time
 
     def wait(self, seconds: float) -> None:
-        self._time = self.scene.Advance(self._pb.AdvanceRequest(seconds=seconds), timeout=60.0).time_s
+        self._time = self._lockstep.advance(seconds)
 
     def reset(self) -> None:
         self.scene.ClearBeacons(self._pb.Empty(), timeout=5.0)
         self.pipeline = self._pipeline_cls(self.calib)
         self._last_frame_t = -1e9
         self._states = []
+        self._lockstep.reset()
 
     def apply(self, event: BeaconEvent) -> None:
+        self._lockstep.scene_changed()
         pb = self._pb
         if event.action == "place":
             kind = pb.TARGET if event.kind.value == "target" else pb.STOP
@@ -102,11 +112,13 @@ class EmulatorWorld(World):
     def beacons(self) -> list[BeaconState]:
         """The tracker's states; a new frame is taken once per camera period of emulator time."""
         t = self.now()
+        self._lockstep.camera_in_use()
         if t - self._last_frame_t >= 1.0 / self.camera_fps - 1e-9:
-            frame = self.source.read()
+            frame = self._lockstep.frame_at(t) or self.source.read()
             if frame is not None:
                 self._states = self.pipeline.process(frame).beacons
                 self._last_frame_t = frame.t
+                self.last_frame = frame
         return self._states
 
     def close(self) -> None:
@@ -115,6 +127,15 @@ class EmulatorWorld(World):
         finally:
             self.source.close()
             self._channel.close()
+
+
+def on_world_clock(states: list[BeaconState], frame_t: float, now: float) -> list[BeaconState]:
+    """Beacon states with ``last_seen`` moved from the camera's clock (a V4L2 source stamps frames
+    with time.monotonic(), the emulator's camera with its own clock, which drops lag under load)
+    to the world's, taking the newest frame as seen at ``now``: the staleness of what the camera
+    saw is then judged on one clock."""
+    offset = now - frame_t
+    return [replace(b, last_seen=b.last_seen + offset) for b in states]
 
 
 class LabWorld(World):
@@ -141,6 +162,7 @@ class LabWorld(World):
             raise
         self._prompt, self._ask, self._on_event = prompt, ask, on_event
         self._t0 = time.monotonic()
+        self._tick: Optional[float] = None
         self._states: list[BeaconState] = []
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -159,18 +181,30 @@ class LabWorld(World):
             if obs is None:
                 time.sleep(0.005)
                 continue
+            states = on_world_clock(obs.beacons, obs.frame.t, self.now())
             with self._lock:
-                self._states = obs.beacons
+                self._states = states
+                self.last_frame = obs.frame
 
     def now(self) -> float:
         return time.monotonic() - self._t0
 
     def wait(self, seconds: float) -> None:
-        time.sleep(max(0.0, seconds))
+        """Sleep until the next tick of a fixed-rate schedule (``seconds`` after the last tick),
+        so the control rate does not sag by each step's own compute time; a loop that fell more
+        than a period behind starts a new schedule from now instead of bunching its steps."""
+        now = time.monotonic()
+        tick = self._tick + seconds if self._tick is not None else now + seconds
+        if tick < now - seconds:
+            log.debug("control loop %.0f ms behind its schedule: resynchronised", 1000 * (now - tick))
+            tick = now
+        time.sleep(max(0.0, tick - now))
+        self._tick = tick
 
     def reset(self) -> None:
         self._prompt("Clear the table of beacons, then press Enter")
         self._ask()
+        self._tick = None
         with self._lock:
             self.pipeline = self._pipeline_cls(self.calib, self.source)
             self._states = []

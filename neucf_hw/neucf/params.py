@@ -7,6 +7,7 @@ from typing import Mapping
 from .fields import FieldParams
 from .governor import GovernorParams
 from .plant import PlantParams
+from ..geometry import SPEED_LIMIT_CM_S
 
 
 def _input_field() -> FieldParams:
@@ -57,7 +58,9 @@ class NeuCFParams:
     stop_nominal_speed: float = 80.0  # model units/s (= 16 cm/s real) for the braking gains' SDN moment
     # clock
     time_scale: float = 5.0  # field clock: one field step = plant.dt * time_scale real s (25 ms)
-    plant_time_scale: float = 8.0  # real seconds per plant model second (slower plant: larger)
+    # real seconds per plant model second (slower plant: larger): 27 puts the mean run of the 90-run
+    # set near the paper's 27.5 s (MODEL.md, "Clock"); 8 was our earlier, faster pace
+    plant_time_scale: float = 27.0
     max_substeps: int = 40  # per step() call; a longer gap is skipped, not replayed
     # decisions
     active_threshold: float = 0.2  # f(u) above this: neuron's controller is active
@@ -66,14 +69,27 @@ class NeuCFParams:
     continuation_hold_s: float = 0.5  # once moving, a gap with nothing above it this long ends the movement
     pause_threshold: float = 0.5  # mean pause output above this: stop
     # arm mapping
-    max_speed_cm_s: float = 25.0
+    max_speed_cm_s: float = SPEED_LIMIT_CM_S
     governor: GovernorParams = field(default_factory=GovernorParams)
+    hold_ramp_cm_s2: float = 5.0  # once reached, the command ramps down to the hold this fast
     capture_radius_cm: float = 4.0  # within this of the selected target (about a ball radius), its own controller finishes
     reach_tolerance_cm: float = 0.4
-    reach_speed_cm_s: float = 0.5
-    stopped_speed_cm_s: float = 0.2
+    # "slow" for reached and stopped, in the plant's own units (model cm/s): the same meaning at any
+    # pace (plant_time_scale), 0.5 and 0.2 cm/s at the old 8 s per model s
+    reach_speed_model: float = 4.0
+    stopped_speed_model: float = 1.6
     release_cm: float = 2.0  # a reached target must move this far to count as new
-    position_sync: float = 1.0  # per call, fraction of (measured - internal) position taken over
+    # switching (MODEL.md): "model": once moving, a target at a location not known at movement onset
+    # engages an independent pause (Zhong, Pouratian & Christopoulos 2025) for switch_pause_s, while a
+    # switch to a known target is a competition of the plans (continuation); "continuation": ours, the
+    # competition only
+    switch_rule: str = "model"
+    switch_pause_s: float = 0.3
+    position_sync: float = 1.0  # twist path: per call, fraction of (measured - internal) position taken over
+    # position path (the paper's): the plan is the arm's reference and runs on its own, pulled
+    # toward the measured hand only by what it is ahead of it beyond plan_tolerance_cm
+    tracking: bool = True
+    plan_tolerance_cm: float = 1.0
     expected_outcome: Mapping[int, float] = field(default_factory=dict)  # beacon id -> value (default 1)
     default_outcome: float = 1.0
     record: bool = True
@@ -82,6 +98,14 @@ class NeuCFParams:
     def step_s(self) -> float:
         """Real seconds per field/plant step."""
         return self.plant.dt * self.time_scale
+
+    @property
+    def reach_speed_cm_s(self) -> float:
+        return self.reach_speed_model / self.plant_time_scale
+
+    @property
+    def stopped_speed_cm_s(self) -> float:
+        return self.stopped_speed_model / self.plant_time_scale
 
     @property
     def plant_fraction(self) -> float:
@@ -111,5 +135,11 @@ class NeuCFParams:
             raise ValueError(f"NeuCFParams.max_speed_cm_s must be > 0, got {self.max_speed_cm_s}")
         if not 0 < self.position_sync <= 1:
             raise ValueError(f"NeuCFParams.position_sync must be in (0, 1], got {self.position_sync}")
+        if self.switch_rule not in ("model", "continuation"):
+            raise ValueError(f"NeuCFParams.switch_rule must be 'model' or 'continuation', got {self.switch_rule!r}")
+        if self.switch_pause_s < 0:
+            raise ValueError(f"NeuCFParams.switch_pause_s must be >= 0, got {self.switch_pause_s}")
+        if not self.plan_tolerance_cm > 0:
+            raise ValueError(f"NeuCFParams.plan_tolerance_cm must be > 0, got {self.plan_tolerance_cm}")
         if self.stop_horizon < 2 or self.max_substeps < 1:
             raise ValueError("NeuCFParams.stop_horizon must be >= 2 and max_substeps >= 1")

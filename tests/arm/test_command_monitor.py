@@ -7,7 +7,7 @@ import math
 import pytest
 
 from neucf_hw.arm.monitor import CommandMonitor, limit_change
-from neucf_hw.limits import CARTESIAN_ACCEL_CM_S2
+from neucf_hw.geometry import CARTESIAN_ACCEL_CM_S2
 
 
 class FakeClock:
@@ -39,14 +39,14 @@ def test_step_is_ramped_at_the_arm_limit_and_logged(caplog) -> None:
     assert len(caplog.records) == 1 and "limited" in caplog.records[0].getMessage()  # once a second
 
 
-def test_late_command_may_change_more_and_fast_ones_no_more() -> None:
+def test_late_or_bunched_commands_change_by_one_period_each() -> None:
     clock = FakeClock()
     mon = CommandMonitor(clock=clock)
     mon.apply((0.0, 0.0))
-    clock.t += 0.2  # a late command: the arm had 200 ms to follow
-    assert mon.apply((20.0, 0.0)) == pytest.approx((10.0, 0.0))
-    clock.t += 0.001  # a burst: counted as the arm's 25 ms command period
-    assert mon.apply((20.0, 0.0)) == pytest.approx((11.25, 0.0))
+    clock.t += 0.2  # a late command: the change still takes effect within one 25 ms period
+    assert mon.apply((20.0, 0.0)) == pytest.approx((1.25, 0.0))
+    clock.t += 0.001  # a burst: each command one period's change
+    assert mon.apply((20.0, 0.0)) == pytest.approx((2.5, 0.0))
 
 
 def test_off_and_reset() -> None:

@@ -13,7 +13,7 @@ from kortex_emulator.emulator import Emulator, loopback_config
 from neucf_hw.cli.bringup import add_arguments, run_bringup
 
 ALL_CHECKS = ["url", "calibration", "tcp", "session", "udp", "product", "arm_state", "servoing", "limits", "home",
-              "square", "stop", "camera", "beacons"]
+              "square", "stop", "gripper", "camera", "beacons", "arm_camera"]
 
 
 def closed_port() -> int:
@@ -47,7 +47,9 @@ def test_dry_run_passes_everything() -> None:
     assert max(results["square"]["data"]["corner_errors_cm"]) < 0.2
     assert results["square"]["data"]["peak_speed_cm_s"] <= 3.3
     assert results["stop"]["data"]["stop_s"] < 1.0
-    assert results["camera"]["data"]["size"] == [1920, 1080]
+    gripper = results["gripper"]["data"]
+    assert abs(gripper["far_reached"] - gripper["far"]) <= 0.01 and abs(gripper["back"] - gripper["start"]) <= 0.01
+    assert results["camera"]["data"]["size"] == [960, 540]  # the dry run's virtual camera
     assert [b["kind"] for b in results["beacons"]["data"]["beacons"]] == ["TARGET"]
     x, y = results["beacons"]["data"]["beacons"][0]["table_cm"]
     assert abs(x - 27.0) < 1.0 and abs(y - 35.0) < 1.0
@@ -128,3 +130,29 @@ def test_subcommand_arguments() -> None:
                                                                             "c.yaml", True, False)
     assert callable(args.func)
     assert parser.parse_args(["bringup", "--dry-run"]).dry_run
+
+
+def test_arm_camera_check_finds_a_misplaced_table(tmp_path) -> None:
+    """The checklist's calibrate-arm --check, on an emulator whose table is 3 cm / 4 deg from the file's."""
+    import shutil
+
+    from kortex_emulator.config import MarkerConfig
+    from neucf_hw.cli.bringup import Bringup, CheckFailed
+
+    from calib_arm_rig import MISPLACED, REPO
+
+    calib = tmp_path / "lab.yaml"
+    shutil.copy(REPO / "calib" / "example.yaml", calib)
+    emu = Emulator(loopback_config(lockstep=False, table_to_base=MISPLACED.tolist(),
+                                   marker=MarkerConfig(enabled=True))).start()
+    try:
+        b = Bringup(emu.url, f"emulator://127.0.0.1:{emu.scene_port}", str(calib))
+        b.check_url()
+        b.check_calibration()
+        b.check_session()
+        with pytest.raises(CheckFailed, match=r"camera vs arm at 3 points: errors \[.*run neucf calibrate-arm"):
+            b.check_arm_camera()
+        assert all(1.5 < e < 4.5 for e in b.data["errors_cm"]), b.data
+        b.close()
+    finally:
+        emu.stop()

@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 
+from neucf_hw.control import EndEffectorState
 from neucf_hw.baseline.cubic import (PolynomialController, cubic_time_scaling,
                                      cubic_with_initial_velocity)
 from neucf_hw.beacons import BeaconKind, BeaconState, Visibility
@@ -24,7 +25,7 @@ def run(ctrl, scene, t_end=36.0, dt=0.02, start=(26.0, 4.0), lag=0.0):
     log = []
     for k in range(int(round(t_end / dt)) + 1):
         t = k * dt
-        out = ctrl.step(scene(t), tuple(p), tuple(v), t)
+        out = ctrl.step(scene(t), EndEffectorState(tuple(p), tuple(v)), t)
         cmd = np.array(out.velocity_cm_s)
         v = cmd if lag == 0 else v + (cmd - v) * dt / lag
         log.append((t, p[0], p[1], math.hypot(*cmd), out.phase, out.target_id))
@@ -73,11 +74,26 @@ def test_short_duration_is_stretched_under_25_cm_s():
     assert log[-1][4] == "reached"
 
 
+def _switch_scene(t):
+    return ([beacon(1, T_KIND, (14.0, 34.0)), beacon(2, T_KIND, (40.0, 38.0))] if t < 13
+            else [beacon(1, T_KIND, (14.0, 34.0), present=False), beacon(2, T_KIND, (40.0, 38.0))])
+
+
+def test_switch_replans_rest_to_rest_as_the_paper():
+    ctrl = PolynomialController(27.5, first_leg_s=20.0)
+    log = run(ctrl, _switch_scene)
+    k = next(i for i, r in enumerate(log) if r[5] == 2)  # the first step of the new plan
+    assert log[k - 1][3] > 1.0 and log[k][3] < 0.05  # the new cubic starts at rest
+    assert log[-1][4] == "reached" and math.hypot(log[-1][1] - 40, log[-1][2] - 38) < 0.5
+    # the first leg ran in its own (single-reach) time: 20 s, not the whole 27.5 s budget
+    s, _, _ = cubic_time_scaling(np.array([6.0]), 20.0)
+    y6 = next(r[2] for r in log if abs(r[0] - 6.0) < 1e-9)
+    assert y6 == pytest.approx(4 + 30 * s[0], abs=0.05)
+
+
 def test_switch_replans_with_continuous_velocity():
-    ctrl = PolynomialController(27.5)
-    scene = lambda t: ([beacon(1, T_KIND, (14.0, 34.0)), beacon(2, T_KIND, (40.0, 38.0))] if t < 13
-                       else [beacon(1, T_KIND, (14.0, 34.0), present=False), beacon(2, T_KIND, (40.0, 38.0))])
-    log = run(ctrl, scene)
+    ctrl = PolynomialController(27.5, replan_from="velocity")
+    log = run(ctrl, _switch_scene)
     ids = [r[5] for r in log]
     assert ids[0] == 1 and ids[-1] == 2 and log[-1][4] == "reached"
     speeds = np.array([r[3] for r in log])
@@ -121,9 +137,9 @@ def test_default_stop_lasts_stop_time():
 
 def test_waiting_then_stop_before_motion():
     ctrl = PolynomialController(10.0)
-    out = ctrl.step([], (26, 4), (0, 0), 0.0)
+    out = ctrl.step([], EndEffectorState((26, 4), (0, 0)), 0.0)
     assert out.phase == "waiting" and out.velocity_cm_s == (0.0, 0.0)
-    out = ctrl.step([beacon(2, S_KIND, (10, 20))], (26, 4), (0, 0), 0.1)
+    out = ctrl.step([beacon(2, S_KIND, (10, 20))], EndEffectorState((26, 4), (0, 0)), 0.1)
     assert out.phase == "stopped"
 
 

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable, Sequence
 
 import numpy as np
@@ -12,6 +12,9 @@ from neucf_hw.beacons import BeaconKind, BeaconState, Visibility
 from neucf_hw.neucf import EndEffectorState, NeuCFController, NeuCFParams, Phase
 
 CONTROL_DT = 0.025
+# the model's mechanics are tested at a faster plant clock than the experiments' (8 real s per model
+# s, not 30: reaches of ~7 s, not ~25 s), so the closed loops stay short
+FAST = NeuCFParams(plant_time_scale=8.0)
 
 
 def target(id_: int, x: float, y: float, kind: BeaconKind = BeaconKind.TARGET) -> BeaconState:
@@ -49,13 +52,13 @@ class SimArm:
 
 class TwistArm:
     """The emulated Gen3-lite's twist following, in the plane (as kortex_emulator's TwistGenerator):
-    Ruckig velocity interface at 250 Hz, 50 cm/s^2 and 500 cm/s^3 shared along the velocity change,
-    and a new target velocity restarts the profile from zero acceleration. A command that changes
-    every 25 ms therefore gains at most 0.5 * 500 * 0.025^2 = 0.16 cm/s per period (~6 cm/s^2).
-    Reproduces the emulator's recorded tool path within 0.1 cm (checked on a switch_1 trial)."""
+    Ruckig velocity interface at 250 Hz, 50 cm/s^2 and 500 cm/s^3 shared along the velocity change;
+    a new target velocity keeps the acceleration the arm already has, as the emulator does since
+    its twist stream was fixed (``reset_acceleration=True`` models the old emulator, which
+    restarted every twist from zero acceleration and so reached only ~6 cm/s^2 at 40 Hz)."""
 
     def __init__(self, position: Sequence[float], accel: float = 50.0, jerk: float = 500.0,
-                 dt: float = 0.004, reset_acceleration: bool = True) -> None:
+                 dt: float = 0.004, reset_acceleration: bool = False) -> None:
         self.position = np.array(position, dtype=float)
         self.velocity = np.zeros(2)
         self.accel, self.jerk, self.dt, self.reset = accel, jerk, dt, reset_acceleration
@@ -108,24 +111,38 @@ class Trial:
     ctrl: NeuCFController
 
 
+TRACK_GAIN_PER_S = 4.0  # the driver's default (ArmOptions.track_gain_per_s)
+
+
+def track_command(out, position) -> tuple[float, float]:
+    """What the driver's ``track`` sends for a controller output: feed-forward plus K x error."""
+    ff = out.reference_velocity_cm_s or (0.0, 0.0)
+    ex, ey = out.reference_cm[0] - position[0], out.reference_cm[1] - position[1]
+    return ff[0] + TRACK_GAIN_PER_S * ex, ff[1] + TRACK_GAIN_PER_S * ey
+
+
 def run(scene: Callable[[float], list[BeaconState]], *, seed: int = 1, duration: float = 10.0,
         start: tuple[float, float] = (26.0, 4.0), params: NeuCFParams | None = None,
         outcomes: dict[int, float] | None = None, arm: str = "twist") -> Trial:
-    """Closed loop at 25 ms. arm: "twist" (the emulated Kortex twist following, TwistArm) or
-    "lag" (SimArm: 80 ms first-order lag, 80 cm/s^2)."""
-    ctrl = NeuCFController(params or NeuCFParams(), seed=seed)
+    """Closed loop at 25 ms. arm: "twist" (the emulated Kortex twist following, TwistArm, fed
+    the plan's velocity: the twist path), "track" (the same arm tracking the plan's positions as
+    the driver's ``track`` does: the position path) or "lag" (SimArm: 80 ms first-order lag,
+    80 cm/s^2, twist path)."""
+    if arm not in ("twist", "lag", "track"):
+        raise ValueError(f"arm must be 'twist', 'track' or 'lag', got {arm!r}")
+    p = params or FAST
+    ctrl = NeuCFController(replace(p, tracking=arm == "track"), seed=seed)
     for k, v in (outcomes or {}).items():
         ctrl.set_expected_outcome(k, v)
-    if arm not in ("twist", "lag"):
-        raise ValueError(f"arm must be 'twist' or 'lag', got {arm!r}")
-    sim = TwistArm(start) if arm == "twist" else SimArm(position=np.array(start, dtype=float))
+    sim = TwistArm(start) if arm != "lag" else SimArm(position=np.array(start, dtype=float))
     ts, pos, cmd, vel, phase, tid = [], [], [], [], [], []
     for i in range(int(round(duration / CONTROL_DT))):
         t = i * CONTROL_DT
         out = ctrl.step(scene(t), sim.state(), t)
+        sent = track_command(out, sim.position) if arm == "track" else out.velocity_cm_s
         ts.append(t); pos.append(sim.position.copy()); vel.append(sim.velocity.copy())
-        cmd.append(out.velocity_cm_s); phase.append(out.phase); tid.append(out.target_id)
-        sim.advance(out.velocity_cm_s, CONTROL_DT)
+        cmd.append(sent); phase.append(out.phase); tid.append(out.target_id)
+        sim.advance(sent, CONTROL_DT)
     return Trial(np.array(ts), np.array(pos), np.array(cmd), np.array(vel), phase, tid, ctrl)
 
 

@@ -2,12 +2,14 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
-from neucf_sim import CONTROL_DT, dist, path_length, run, speeds, stop_beacon, straightness_r2, target
+from neucf_sim import CONTROL_DT, FAST, dist, path_length, run, speeds, stop_beacon, straightness_r2, target
 
 from neucf_hw.beacons import BeaconKind, BeaconState, Visibility
+from neucf_hw.geometry import CARTESIAN_ACCEL_CM_S2
 from neucf_hw.neucf import EndEffectorState, NeuCFController, NeuCFParams, Phase
 
 START = (26.0, 4.0)
@@ -34,9 +36,9 @@ def test_single_target_reach() -> None:
     assert 0.5 < onset < 1.5  # decision takes time, movement starts after target onset
     arrive = tr.t[np.argmax([dist(p, goal) < 1.0 for p in tr.pos])]
     assert 4.0 < arrive - onset < 10.0  # several seconds for ~31 cm at the arm's acceleration
-    # the command changes no faster than the governor allows (the arm can follow it)
+    # the command changes no faster than the arm's Cartesian acceleration (it can follow it)
     acc = np.hypot(*np.diff(tr.cmd, axis=0).T) / CONTROL_DT
-    assert acc.max() <= 5.0 + 1e-6
+    assert acc.max() <= CARTESIAN_ACCEL_CM_S2
     # single-peaked: rising then falling (small tail of the settling ignored)
     sp = speeds(tr.cmd)
     k = int(np.argmax(sp))
@@ -84,7 +86,7 @@ def test_prefers_higher_expected_outcome() -> None:
 
 
 def test_stop_halts_smoothly() -> None:
-    t_stop = 4.0
+    t_stop = 3.0  # about half way at the default pace
     tr = run(lambda t: [target(1, 27.0, 35.0)] + ([stop_beacon()] if t >= t_stop else []), duration=10.0)
     i = int(round(t_stop / CONTROL_DT))
     travel = np.array([27.0, 35.0]) - np.array(START)
@@ -93,7 +95,7 @@ def test_stop_halts_smoothly() -> None:
     along = tr.vel @ travel
     print(f"stop: speed at cue {speeds(tr.vel)[i]:.2f} cm/s, distance after cue {d_stop:.2f} cm, "
           f"min along-travel velocity {along[i:].min():.4f} cm/s")
-    assert speeds(tr.vel)[i] > 6.0  # really mid-reach
+    assert speeds(tr.vel)[i] > 4.0  # really mid-reach
     assert d_stop < 15.0
     assert dist(tr.pos[-1], (27.0, 35.0)) > 5.0  # did not continue to the target
     assert speeds(tr.cmd).max() <= 25.0
@@ -184,15 +186,16 @@ def test_interface_and_validation() -> None:
 
 @pytest.mark.parametrize("new", [(12.0, 30.0), (40.0, 34.0)])
 def test_switch_bends_without_stopping(new: tuple[float, float]) -> None:
-    """switch_1 as the runner presents it: the new target appears, the old one is hidden 0.25 s
-    later. The movement goes on (no DECIDING, no stop) and re-targets within 0.5 s."""
+    """switch_1 as the runner presents it, with our continuation rule only: the new target appears,
+    the old one is hidden 0.25 s later. The movement goes on (no DECIDING, no stop) and re-targets
+    within 0.5 s."""
     old = (27.0, 35.0) if new[0] < 20 else (16.0, 32.0)
     t_new, t_gone = 2.0, 2.25
 
     def scene(t: float) -> list[BeaconState]:
         return ([target(1, *old)] if t < t_gone else []) + ([target(2, *new)] if t >= t_new else [])
 
-    tr = run(scene, duration=16.0)
+    tr = run(scene, duration=16.0, params=replace(FAST, switch_rule="continuation"))
     i_gone = int(round(t_gone / CONTROL_DT))
     # re-decision: the blend's mean direction (desirability nu) within 10 deg of the new target
     nus = tr.ctrl.history.desirability
@@ -218,6 +221,38 @@ def test_switch_bends_without_stopping(new: tuple[float, float]) -> None:
     assert tr.phase[i_gone - 1] is Phase.MOVING and tr.target_id[i_gone - 1] == 1
     assert latency < 0.5
     assert all(ph is Phase.MOVING for ph in tr.phase[i_gone:arrive])
-    assert sp[i_gone:arrive].min() > 1.0  # never comes to a halt on the way
-    assert path < 1.15 * straight
+    assert sp[i_gone:arrive].min() > 0.5  # never comes to a halt on the way
+    assert path < 1.25 * straight
     assert dist(tr.pos[-1], new) < 1.0 and tr.target_id[-1] == 2 and tr.phase[-1] is Phase.REACHED
+
+
+def _phases_after(tr, t0: float) -> list[Phase]:
+    return [p for t, p in zip(tr.t, tr.phase) if t >= t0]
+
+
+def test_model_switch_to_an_unknown_place_pauses_then_reaches_it() -> None:
+    """The model's rule: a target at a place unknown at movement onset engages the independent
+    pause (the movement is inhibited, then a new one is initiated toward it)."""
+    def scene(t: float) -> list[BeaconState]:
+        return [target(1, 27.0, 35.0)] if t < 2.0 else [target(2, 12.0, 30.0)]
+
+    tr = run(scene, duration=20.0, arm="track")
+    after = _phases_after(tr, 2.0)
+    k = after.index(Phase.DECIDING)
+    assert Phase.MOVING in after[k:]  # inhibited, then moving again
+    assert Phase.STOPPED not in after and Phase.STOPPING not in after  # not a stop
+    assert tr.phase[-1] is Phase.REACHED and tr.target_id[-1] == 2 and dist(tr.pos[-1], (12.0, 30.0)) < 1.0
+
+
+def test_model_switch_to_a_known_target_is_a_competition_without_pause() -> None:
+    """switch_2: the selected target goes; the other was known before onset: no pause."""
+    def scene(t: float) -> list[BeaconState]:
+        both = [target(1, 14.0, 34.0), target(2, 40.0, 38.0)]
+        return both if t < 3.0 else [b for b in both if b.id != chosen[0]]
+
+    chosen = [None]
+    probe = run(lambda t: [target(1, 14.0, 34.0), target(2, 40.0, 38.0)], duration=3.0, arm="track")
+    chosen[0] = probe.target_id[-1]
+    tr = run(scene, duration=24.0, arm="track")
+    assert tr.ctrl._switch_pause_until == -math.inf  # the independent pause never engaged
+    assert tr.phase[-1] is Phase.REACHED and tr.target_id[-1] != chosen[0]

@@ -1,0 +1,135 @@
+"""The real-time suite (issue 10): the lab path a real arm takes (driver, sockets, the camera read
+on its own thread, a fixed-rate 40 Hz loop), against the emulator in real time standing in for the
+lab, with a CPU hog running beside it. Every run ends within 1 cm of its target (stop: halted),
+the tool stays below 12 cm/s at the fast pace (scaled with the pace), and no command points away
+from the target once it was reached. The five scenarios run as the experiments do (the paper's
+pace, position streaming); six static_1 runs on the twist path at the fast pace, where the
+reversal was found."""
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from kortex_emulator.config import CameraConfig
+from kortex_emulator.emulator import Emulator, loopback_config
+from neucf_hw.camera.cli import calibrate
+from neucf_hw.control import Pace
+from neucf_hw.experiments.runner import record_of, run_trial
+from neucf_hw.experiments.scenarios import load_builtin
+from neucf_hw.experiments.world import LabWorld
+from neucf_hw.neucf import NeuCFParams
+from neucf_hw.pb import neucf_scene_pb2 as pb, neucf_scene_pb2_grpc as pbg
+
+pytestmark = pytest.mark.slow
+
+FAST = NeuCFParams(plant_time_scale=8.0)  # the pace the reversal was found at (runs of about 10 s)
+
+
+def peak_limit(params: NeuCFParams) -> float:
+    """12 cm/s at the fast pace, scaled with the plant's clock (the experiments' pace: 3.2 cm/s)."""
+    return 12.0 * FAST.plant_time_scale / params.plant_time_scale
+
+
+@pytest.fixture(scope="module")
+def cpu_hog():
+    """One busy process beside the test (the host loaded as on a lab PC doing other work)."""
+    hog = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    yield hog
+    hog.kill()
+    hog.wait()
+
+
+@pytest.fixture(scope="module")
+def lab(tmp_path_factory, cpu_hog):
+    import grpc
+    import yaml
+
+    cfg = loopback_config(lockstep=False, camera=CameraConfig(width=960, height=540, fps=15.0))
+    with Emulator(cfg) as emu:
+        target = f"127.0.0.1:{emu.scene_port}"
+        calib = tmp_path_factory.mktemp("lab") / "lab.yaml"
+        calibrate(source=f"emulator://{target}", auto=True, out=calib)
+        data = yaml.safe_load(calib.read_text())
+        data["table_to_base"] = emu.core.table.to_mapping()
+        calib.write_text(yaml.safe_dump(data))
+        channel = grpc.insecure_channel(target)
+        scene = pbg.SceneStub(channel)
+
+        def operator(event):  # places and removes the balls when the runner says NOW
+            if event.action == "place":
+                kind = pb.TARGET if event.kind.value == "target" else pb.STOP
+                scene.PlaceBeacon(pb.PlaceBeaconRequest(kind=kind, x_cm=event.position_cm[0],
+                                                        y_cm=event.position_cm[1], id=event.id))
+            elif event.action == "move":
+                scene.MoveBeacon(pb.MoveBeaconRequest(id=event.id, x_cm=event.position_cm[0],
+                                                      y_cm=event.position_cm[1]))
+            elif event.action == "remove":
+                scene.RemoveBeacon(pb.BeaconId(id=event.id))
+
+        world = LabWorld(emu.url, f"emulator://{target}?mode=stream", str(calib), prompt=lambda m: None,
+                         ask=lambda: scene.ClearBeacons(pb.Empty()), on_event=operator)
+        try:
+            yield world
+        finally:
+            world.close()
+            channel.close()
+
+
+def reversal_after_reached(result) -> float:
+    """The largest commanded speed away from the selected target (as the controller saw it, from
+    the measured position it was given) after 'reached' (cm/s)."""
+    tr = result.trajectory
+    if "reached" not in tr.phase:
+        return 0.0
+    k = tr.phase.index("reached")
+    worst = 0.0
+    for x, y, cx, cy, gx, gy in zip(tr.x[k:], tr.y[k:], tr.cmd_vx[k:], tr.cmd_vy[k:], tr.target_x[k:], tr.target_y[k:]):
+        if math.isnan(gx):
+            continue
+        e = np.array((gx, gy)) - (x, y)
+        n = float(np.hypot(*e))
+        if n > 1e-6:
+            worst = max(worst, -float(np.dot((cx, cy), e / n)))
+    return worst
+
+
+def check_run(result, params: NeuCFParams) -> dict:
+    rec = record_of(result, "x.csv")
+    print(f"{result.scenario}/{result.setup}: error {rec.get('error_norm_cm')}, stopped {rec['stopped']}, "
+          f"peak {rec['peak_speed_cm_s']:.2f} cm/s, away after reached {reversal_after_reached(result):.3f} cm/s")
+    assert rec["peak_speed_cm_s"] < peak_limit(params)
+    assert reversal_after_reached(result) <= 1e-6
+    return rec
+
+
+@pytest.mark.parametrize("name", ["static_1", "static_2", "stop", "switch_1", "switch_2"])
+def test_scenario_in_real_time_under_load(lab, name: str) -> None:
+    sc = load_builtin(name)
+    setup = sc.setups[0]
+    result = run_trial(lab, sc, setup, 1, "neucf", seed=1)  # the experiments' pace, position path
+    rec = check_run(result, NeuCFParams())
+    if setup.expected.stop:
+        assert rec["stopped"]
+        return
+    if any(e.selected for e in setup.events):  # switch_2: whichever was chosen is removed
+        assert rec["switched"], rec
+    else:
+        assert rec["reached_id"] == setup.expected.reach_id
+    assert rec["error_norm_cm"] is not None and rec["error_norm_cm"] < 1.0
+
+
+def test_six_static_1_runs_under_load_end_within_half_a_centimetre(lab) -> None:
+    """Where the reversal was found: the twist path at the fast pace."""
+    sc = load_builtin("static_1")
+    errors = []
+    for repeat in range(1, 7):
+        result = run_trial(lab, sc, sc.setup("A"), repeat, "neucf", seed=repeat, neucf_params=FAST,
+                           pace=Pace(command="twist"))
+        rec = check_run(result, FAST)
+        errors.append(math.inf if rec["error_norm_cm"] is None else rec["error_norm_cm"])
+    print("static_1 A, six real-time runs under load: errors", [f"{e:.3f}" for e in errors], "cm")
+    assert max(errors) < 0.5
