@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import logging
 import signal
 import sys
@@ -24,6 +25,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--marker", action="store_true",
                    help="fit the tool with the calibration marker (a magenta cap) for neucf calibrate-arm")
     p.add_argument("--user", action="append", metavar="NAME:PASSWORD", help="accepted credentials (default admin:admin)")
+    p.add_argument("--stall-ms", type=float,
+                   help="log UDP replies, physics batches and GC pauses longer than this many ms (default 0: off)")
     p.add_argument("--log-level", default="INFO", help="DEBUG, INFO, WARNING (default INFO)")
     return p
 
@@ -31,7 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
 def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
     cfg = EmulatorConfig.from_file(args.config) if args.config else EmulatorConfig()
     changes = {}
-    for name in ("host", "port", "udp_port", "scene_port", "speed_limit"):
+    for name in ("host", "port", "udp_port", "scene_port", "speed_limit", "stall_ms"):
         value = getattr(args, name)
         if value is not None:
             changes[name] = value
@@ -54,6 +57,15 @@ def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
     return cfg
 
 
+def settle_gc() -> None:
+    """After start-up, in the emulator's own process: collect once, then freeze what is left, so
+    later collections never walk the ~40k long-lived objects of the loaded libraries (a full
+    collection over them holds every thread, the UDP replies too, for tens of ms). Not done for
+    an emulator embedded in another process, whose objects are not ours to freeze."""
+    gc.collect()
+    gc.freeze()
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=getattr(logging, args.log_level.upper(), logging.INFO),
@@ -70,6 +82,7 @@ def main(argv: list[str] | None = None) -> int:
     stop = threading.Event()  # handlers first: a SIGTERM right after "serving" must stop it cleanly
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
+    settle_gc()
     try:
         emulator.start()
     except OSError as exc:

@@ -64,6 +64,7 @@ class EmulatorConfig:
     protection_zones: list[dict[str, Any]] = field(default_factory=list)
     sequences: list[dict[str, Any]] = field(default_factory=list)
     users: list[dict[str, Any]] = field(default_factory=list)
+    stall_ms: float = 0.0  # > 0: log what holds the UDP path up longer than this (kortex_emulator.stalls)
 
     @classmethod
     def from_file(cls, path: str | Path) -> "EmulatorConfig":
@@ -102,6 +103,8 @@ class EmulatorConfig:
             value = getattr(self, name)
             if value is not None and not 0 <= value <= 65535:
                 raise ValueError(f"{source}: {name} {value} is not a port number")
+        if not 0 <= self.stall_ms <= 10000:
+            raise ValueError(f"{source}: stall_ms {self.stall_ms} must be in [0, 10000] (0: no stall log)")
         if not self.credentials:
             raise ValueError(f"{source}: credentials must name at least one user")
         for name in ("protection_zones", "sequences", "users"):

@@ -72,6 +72,7 @@ from .motion import (
 from neucf_hw.geometry import CARTESIAN_ACCEL_M_S2, SPEED_LIMIT_M_S, TableFrame
 
 from .planar import DEFAULT_TABLE, start_joints_deg
+from .snapshot import ArmSnapshot
 from .zones import ABORT_SUB_CODE, BRAKE_MARGIN_M, TRAJECTORY_INFO, ZoneGuard, brake_index, stop_distance, stop_time
 
 log = logging.getLogger(__name__)
@@ -245,6 +246,12 @@ class ArmSim:
 
     def joint_torques(self) -> np.ndarray:
         return np.array(self.dyn.tau)
+
+    def snapshot(self) -> ArmSnapshot:
+        """A copy of the state (see :mod:`.snapshot`), safe to read from any thread."""
+        with self._lock:
+            dyn = self.dyn
+            return ArmSnapshot(self.time, dyn.q.copy(), dyn.qd.copy(), np.array(dyn.tau), self.q_ref.copy())
 
     def tool_pose(self) -> np.ndarray:
         with self._lock:

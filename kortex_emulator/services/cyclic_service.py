@@ -1,8 +1,10 @@
 """BaseCyclic: RefreshFeedback, Refresh, RefreshCommand, over TCP or UDP.
 
-Feedback is assembled from the robot state at the moment of the call, the gripper in its
-interconnect part. Commands are accepted only in LOW_LEVEL_SERVOING and only from the session
-that switched to it (or its UDP partner, see core); actuator positions are degrees ([0, 360) as reported, any equivalent
+Feedback is assembled from the robot state at the moment of the call, or, while the robot lock
+is taken, from the state the physics published after its last batch (``core.robot_snapshot``): a
+feedback request never waits for the physics. The gripper goes in its interconnect part. Commands
+are accepted only in LOW_LEVEL_SERVOING and only from the session that switched to it (or its UDP
+partner, see core); actuator positions are degrees ([0, 360) as reported, any equivalent
 accepted) and go to ``ArmSim.low_level_command``, which rate-limits them so the safety limits hold
 whatever the client sends; ``interconnect.gripper_command`` drives the gripper (services.gripper).
 """
@@ -19,8 +21,25 @@ from neucf_hw.kortex.server import ServiceTable
 from neucf_hw.pb import Base_pb2, BaseCyclic_pb2, Common_pb2, Errors_pb2
 
 from ..core import EmulatorCore
+from ..robot.snapshot import SnapshotReader
 from .base_service import signed180, wrap360
 from .gripper import apply_low_level, fill_interconnect, low_level_command
+
+
+def _feedback_template() -> BaseCyclic_pb2.Feedback:
+    """The fields of every feedback that the emulator keeps constant (supply, temperatures, IMU)."""
+    fb = BaseCyclic_pb2.Feedback()
+    b = fb.base
+    b.arm_voltage, b.arm_current = 24.0, 0.8
+    b.temperature_cpu, b.temperature_ambient = 45.0, 25.0
+    b.imu_acceleration_z = 9.81
+    for _ in range(6):
+        a = fb.actuators.add()
+        a.voltage, a.temperature_motor, a.temperature_core = 24.0, 35.0, 40.0
+    return fb
+
+
+_FEEDBACK_TEMPLATE = _feedback_template()
 
 
 class CyclicService:
@@ -28,39 +47,30 @@ class CyclicService:
         self.core = core
         self.arm = core.arm
         self._frame_lock = threading.Lock()
+        self._reader = SnapshotReader(core.arm.model)
         self._frame_id = 0
 
     def _feedback(self, frame_id: int | None = None) -> BaseCyclic_pb2.Feedback:
-        arm = self.arm
-        with self.core.lock:
-            q = wrap360(arm.joint_positions_deg())
-            qd = arm.joint_velocities_deg()
-            tau = arm.joint_torques()
-            pose = arm.tool_pose()
-            twist = arm.tool_twist()
-            commanded = arm.commanded_tool_pose()
+        snap = self.core.robot_snapshot()  # never waits for the robot lock
+        tool = self._reader.tool(snap)
         fb = BaseCyclic_pb2.Feedback()
+        fb.CopyFrom(_FEEDBACK_TEMPLATE)  # the constant fields, copied in C: much faster than setting them
         with self._frame_lock:
             self._frame_id = (self._frame_id + 1) & 0xFFFFFFFF
             fb.frame_id = self._frame_id if frame_id is None else frame_id
         b = fb.base
         b.active_state = self.core.arm_state()
-        b.arm_voltage, b.arm_current = 24.0, 0.8
-        b.temperature_cpu, b.temperature_ambient = 45.0, 25.0
-        b.imu_acceleration_z = 9.81
         (b.tool_pose_x, b.tool_pose_y, b.tool_pose_z,
-         b.tool_pose_theta_x, b.tool_pose_theta_y, b.tool_pose_theta_z) = (float(v) for v in pose)
+         b.tool_pose_theta_x, b.tool_pose_theta_y, b.tool_pose_theta_z) = tool.pose.tolist()
         (b.tool_twist_linear_x, b.tool_twist_linear_y, b.tool_twist_linear_z,
-         b.tool_twist_angular_x, b.tool_twist_angular_y, b.tool_twist_angular_z) = (float(v) for v in twist)
+         b.tool_twist_angular_x, b.tool_twist_angular_y, b.tool_twist_angular_z) = tool.twist.tolist()
         (b.commanded_tool_pose_x, b.commanded_tool_pose_y, b.commanded_tool_pose_z,
          b.commanded_tool_pose_theta_x, b.commanded_tool_pose_theta_y,
-         b.commanded_tool_pose_theta_z) = (float(v) for v in commanded)
-        for i in range(6):
-            a = fb.actuators.add()
-            a.position, a.velocity, a.torque = float(q[i]), float(qd[i]), float(tau[i])
-            a.current_motor = float(abs(tau[i]) * 0.1)
-            a.voltage, a.temperature_motor, a.temperature_core = 24.0, 35.0, 40.0
-        fill_interconnect(fb.interconnect, self.core.gripper.state(self.arm.time), fb.frame_id)
+         b.commanded_tool_pose_theta_z) = tool.commanded_pose.tolist()
+        q, qd = wrap360(np.degrees(snap.q)).tolist(), np.degrees(snap.qd).tolist()
+        for a, position, velocity, torque in zip(fb.actuators, q, qd, snap.tau.tolist()):
+            a.position, a.velocity, a.torque, a.current_motor = position, velocity, torque, abs(torque) * 0.1
+        fill_interconnect(fb.interconnect, self.core.gripper.state(snap.time), fb.frame_id)
         return fb
 
     def _command(self, conn, cmd: BaseCyclic_pb2.Command) -> None:
