@@ -68,6 +68,7 @@ def emulator():
 def workdir(tmp_path_factory) -> Path:
     d = tmp_path_factory.mktemp("readme")
     shutil.copytree(REPO / "calib", d / "calib")
+    shutil.copytree(REPO / "examples", d / "examples")
     return d
 
 

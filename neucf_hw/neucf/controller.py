@@ -122,6 +122,8 @@ class NeuCFController:
                 vsum += self._substep(targets, stop_present, pausing)
             v = self._command(vsum / n / p.plant_time_scale, pos, n)
             self._last_velocity = (float(v[0]), float(v[1]))
+            if p.tracking and self.phase is Phase.REACHED:
+                ref = pos.copy()  # reached in this call: hold where the hand is (the tracker adds nothing)
         out = ControlOutput(
             velocity_cm_s=self._last_velocity,
             reference_cm=(float(ref[0]), float(ref[1])),

@@ -8,6 +8,7 @@ reversal was found."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 import subprocess
 import sys
 
@@ -22,11 +23,15 @@ from neucf_hw.experiments.runner import record_of, run_trial
 from neucf_hw.experiments.scenarios import load_builtin
 from neucf_hw.experiments.world import LabWorld
 from neucf_hw.neucf import NeuCFParams
+from neucf_hw.neucf.governor import GovernorParams
 from neucf_hw.pb import neucf_scene_pb2 as pb, neucf_scene_pb2_grpc as pbg
 
 pytestmark = pytest.mark.slow
 
 FAST = NeuCFParams(plant_time_scale=8.0)  # the pace the reversal was found at (runs of about 10 s)
+
+
+FAST_TWIST = replace(FAST, governor=GovernorParams.tuned())  # the twist path's default governor
 
 
 def peak_limit(params: NeuCFParams) -> float:
@@ -127,7 +132,7 @@ def test_six_static_1_runs_under_load_end_within_half_a_centimetre(lab) -> None:
     sc = load_builtin("static_1")
     errors = []
     for repeat in range(1, 7):
-        result = run_trial(lab, sc, sc.setup("A"), repeat, "neucf", seed=repeat, neucf_params=FAST,
+        result = run_trial(lab, sc, sc.setup("A"), repeat, "neucf", seed=repeat, neucf_params=FAST_TWIST,
                            pace=Pace(command="twist"))
         rec = check_run(result, FAST)
         errors.append(math.inf if rec["error_norm_cm"] is None else rec["error_norm_cm"])

@@ -48,15 +48,15 @@ def test_scenario_semantics():
         assert any(b.kind is BeaconKind.STOP for b in st.final_beacons().values())
     sw1 = S.load_builtin("switch_1").setups[0]
     assert set(sw1.beacons_at(0)) == {1} and set(sw1.final_beacons()) == {2}
-    assert sw1.cue_times() == [3.0]
-    assert all(e.after_onset for e in sw1.events if e.t > 0)
+    assert sw1.cue_times() == [8.0]  # the same instant for both controllers, from the trial start
+    assert not any(e.after_onset for e in sw1.events)
     sw2 = S.load_builtin("switch_2")
     for st in sw2.setups:
         start = st.beacons_at(0)
         assert len(start) == 2
         # the removal targets whichever beacon the controller selected; statically it stands for beacon 1
         removal = [e for e in st.events if e.action == "remove"]
-        assert len(removal) == 1 and removal[0].selected and removal[0].after_onset and removal[0].id == 1
+        assert len(removal) == 1 and removal[0].selected and removal[0].t == 8.0 and removal[0].id == 1
         assert st.expected.reach_id == 2 and set(st.final_beacons()) == {2}
 
 

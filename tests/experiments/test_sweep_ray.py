@@ -18,7 +18,7 @@ from neucf_hw.experiments.sweep_ray import run_sweep  # noqa: E402
 from neucf_hw.experiments.sweep_spec import neucf_params, parse_sweep  # noqa: E402
 
 GRID = {"scenarios": ["static_1"], "setups": ["A"], "seeds": 1,
-        "grid": {"initiation_threshold": [0.85, 0.9], "governor.rate_accel_cm_s2": [2.5, 3.0]}}
+        "grid": {"initiation_threshold": [0.85, 0.9], "plant_time_scale": [20.0, 27.0]}}
 SKIP = {"wall_s", "trajectory", "params", "param_set"}
 
 
