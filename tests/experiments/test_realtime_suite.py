@@ -2,9 +2,9 @@
 on its own thread, a fixed-rate 40 Hz loop), against the emulator in real time standing in for the
 lab, with a CPU hog running beside it. Every run ends within 1 cm of its target (stop: halted),
 the tool stays below 12 cm/s at the fast pace (scaled with the pace), and no command points away
-from the target once it was reached. The five scenarios run as the experiments do (the paper's
-pace, position streaming); six static_1 runs on the twist path at the fast pace, where the
-reversal was found."""
+from the target once it was reached. The five scenarios on the position path (the default), six
+static_1 runs on the twist path, both at the fast pace where the reversal was found (at the paper's
+pace a real-time run lasts up to 36 s, and under the hog the emulator drops physics lag)."""
 from __future__ import annotations
 
 import math
@@ -115,8 +115,10 @@ def check_run(result, params: NeuCFParams) -> dict:
 def test_scenario_in_real_time_under_load(lab, name: str) -> None:
     sc = load_builtin(name)
     setup = sc.setups[0]
-    result = run_trial(lab, sc, setup, 1, "neucf", seed=1)  # the experiments' pace, position path
-    rec = check_run(result, NeuCFParams())
+    # the position path at the fast pace: the paper's pace makes a real-time run last up to 36 s, and
+    # under the hog the emulator's physics drops lag, so its long runs meet the time limit
+    result = run_trial(lab, sc, setup, 1, "neucf", seed=1, neucf_params=FAST, pace=Pace(command="position"))
+    rec = check_run(result, FAST)
     if setup.expected.stop:
         assert rec["stopped"]
         return
