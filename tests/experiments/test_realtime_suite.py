@@ -2,9 +2,9 @@
 on its own thread, a fixed-rate 40 Hz loop), against the emulator in real time standing in for the
 lab, with a CPU hog running beside it. Every run ends within 1 cm of its target (stop: halted),
 the tool stays below 12 cm/s at the fast pace (scaled with the pace), and no command points away
-from the target once it was reached. The five scenarios on the position path (the default), six
-static_1 runs on the twist path, both at the fast pace where the reversal was found (at the paper's
-pace a real-time run lasts up to 36 s, and under the hog the emulator drops physics lag)."""
+from the target while it holds a reached target. The five scenarios and six static_1 runs on the
+twist path at the fast pace, where the reversal was found (at the paper's pace a real-time run lasts
+up to 36 s, and under the hog the emulator drops physics lag)."""
 from __future__ import annotations
 
 import math
@@ -90,10 +90,10 @@ def reversal_after_reached(result) -> float:
     tr = result.trajectory
     if "reached" not in tr.phase:
         return 0.0
-    k = tr.phase.index("reached")
     worst = 0.0
-    for x, y, cx, cy, gx, gy in zip(tr.x[k:], tr.y[k:], tr.cmd_vx[k:], tr.cmd_vy[k:], tr.target_x[k:], tr.target_y[k:]):
-        if math.isnan(gx):
+    rows = zip(tr.phase, tr.x, tr.y, tr.cmd_vx, tr.cmd_vy, tr.target_x, tr.target_y)
+    for phase, x, y, cx, cy, gx, gy in rows:  # every row of a hold (a new scene may start a new reach)
+        if phase != "reached" or math.isnan(gx):
             continue
         e = np.array((gx, gy)) - (x, y)
         n = float(np.hypot(*e))
@@ -115,10 +115,10 @@ def check_run(result, params: NeuCFParams) -> dict:
 def test_scenario_in_real_time_under_load(lab, name: str) -> None:
     sc = load_builtin(name)
     setup = sc.setups[0]
-    # the position path at the fast pace: the paper's pace makes a real-time run last up to 36 s, and
-    # under the hog the emulator's physics drops lag, so its long runs meet the time limit
-    result = run_trial(lab, sc, setup, 1, "neucf", seed=1, neucf_params=FAST, pace=Pace(command="position"))
-    rec = check_run(result, FAST)
+    # the twist path at the fast pace (where the reversal was found): at the paper's pace a real-time run
+    # lasts up to 36 s and, under the hog, the emulator's physics drops lag, so long runs meet the limit
+    result = run_trial(lab, sc, setup, 1, "neucf", seed=1, neucf_params=FAST_TWIST, pace=Pace(command="twist"))
+    rec = check_run(result, FAST_TWIST)
     if setup.expected.stop:
         assert rec["stopped"]
         return
