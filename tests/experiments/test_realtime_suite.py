@@ -84,6 +84,13 @@ def lab(tmp_path_factory, cpu_hog):
             channel.close()
 
 
+def at_fast_pace(setup):
+    """The setup with its switch cues 3 s after movement onset: the scenario files' 8 s from the
+    start suit the paper's pace, and at the fast pace the reach would be over by then."""
+    events = [replace(e, t=3.0, after_onset=True) if e.t > 0 and not e.half_way else e for e in setup.events]
+    return replace(setup, events=events)
+
+
 def reversal_after_reached(result) -> float:
     """The largest commanded speed away from the selected target (as the controller saw it, from
     the measured position it was given) after 'reached' (cm/s)."""
@@ -114,7 +121,7 @@ def check_run(result, params: NeuCFParams) -> dict:
 @pytest.mark.parametrize("name", ["static_1", "static_2", "stop", "switch_1", "switch_2"])
 def test_scenario_in_real_time_under_load(lab, name: str) -> None:
     sc = load_builtin(name)
-    setup = sc.setups[0]
+    setup = at_fast_pace(sc.setups[0])
     # the twist path at the fast pace (where the reversal was found): at the paper's pace a real-time run
     # lasts up to 36 s and, under the hog, the emulator's physics drops lag, so long runs meet the limit
     result = run_trial(lab, sc, setup, 1, "neucf", seed=1, neucf_params=FAST_TWIST, pace=Pace(command="twist"))
