@@ -28,12 +28,13 @@ def add_world_arguments(sp: argparse.ArgumentParser) -> None:
     sp.add_argument("--command", dest="command_path", choices=("position", "twist"), default="position",
                     help="how commands reach the arm: stream reference positions to track (default, the "
                          "paper's) or velocities")
-    sp.add_argument("--jobs", type=_jobs, default=None,
+    sp.add_argument("--jobs", type=positive_int, default=None,
                     help="worker processes, each with its own embedded emulator (default: the machine's cores; "
                          "a real arm runs one trial at a time)")
 
 
-def _jobs(text: str) -> int:
+def positive_int(text: str) -> int:
+    """An argument that must be a whole number of at least 1 (argparse shows the message, exit 2)."""
     try:
         value = int(text)
     except ValueError:

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Iterator, Optional
 
 from .errors import CliError, guarded
-from .lab import add_world_arguments, open_world, prepare_output, progress_bar
+from .lab import add_world_arguments, open_world, positive_int, prepare_output, progress_bar
 
 DEFAULT_SCENARIOS = "static_1,static_2,stop,switch_1,switch_2"
 LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
@@ -109,16 +109,6 @@ def cmd_experiments(args, default_scenarios: str) -> int:
     return 0
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
-    return value
-
-
 def build_parser() -> argparse.ArgumentParser:
     from .view import add_arguments as view_arguments, add_view_options
 
@@ -129,12 +119,12 @@ def build_parser() -> argparse.ArgumentParser:
     add_world_arguments(run)
     add_view_options(run)
     run.add_argument("--scenario", help="scenario names or files (default static_1)")
-    run.add_argument("--repeats", type=_positive_int, default=1)
+    run.add_argument("--repeats", type=positive_int, default=1)
     exp = sub.add_parser("experiments", help="the paper's scenarios x setups x repeats x controllers")
     add_world_arguments(exp)
     add_view_options(exp)
     exp.add_argument("--scenario", help=f"comma-separated: {DEFAULT_SCENARIOS} (default all) or scenario files")
-    exp.add_argument("--repeats", type=_positive_int, default=3)
+    exp.add_argument("--repeats", type=positive_int, default=3)
 
     from ..camera.cli import add_arguments as camera_arguments
     from .bringup import add_arguments as bringup_arguments
