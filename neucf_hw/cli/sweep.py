@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import CliError
+from .lab import positive_int
 
 
 def add_arguments(subparsers: Any) -> None:
@@ -23,22 +24,12 @@ def add_arguments(subparsers: Any) -> None:
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("grid", nargs="?", help="the grid file (YAML or JSON)")
     p.add_argument("--address", help="an existing Ray cluster: 'auto' or HEAD:6379 (default: start Ray locally)")
-    p.add_argument("--workers", type=_positive, help="actors, one emulator each (default: the cluster's CPUs)")
+    p.add_argument("--workers", type=positive_int, help="actors, one emulator each (default: the cluster's CPUs)")
     p.add_argument("--out", help="output folder (default: a new sub-folder of ./neucf_out)")
     p.add_argument("--force", action="store_true", help="replace the sweep an existing --out folder holds")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--list-params", action="store_true", help="print the parameter names and defaults, and exit")
     p.set_defaults(func=_handler, handler=_handler)
-
-
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
-    return value
 
 
 def _defaults() -> list[tuple[str, Any]]:
