@@ -24,10 +24,12 @@ from ..beacons import BeaconKind, BeaconState
 from .architecture import NeuCFFields, TargetCue
 from .governor import braking_envelope, rate_limit, unload
 from .guard import guard_command
+from .horizon import PlanClocks, gains_at
 from .params import NeuCFParams
 from .phases import Evidence, MotorState, PhaseRules, next_motor_state, reached
 from .plant import ACT, FORCE, GOAL, POS, VEL, plant_matrices
 from .policy import (
+    ControllerGains,
     blended_command,
     costs_to_go,
     neuron_directions,
@@ -87,6 +89,8 @@ class NeuCFController:
         self._onset_marked = False
         self._known_at_onset: list[tuple[float, float]] | None = None  # target places known when moving began
         self._switch_pause_until = -math.inf
+        p = self.params
+        self._clocks = PlanClocks(p.plant.horizon, p.stop_horizon, p.plant_fraction, p.release_cm)
         self.history.clear()
 
     def set_expected_outcome(self, beacon_id: int, value: float) -> None:
@@ -281,7 +285,8 @@ class NeuCFController:
         speed = float(np.hypot(*self.x[VEL])) / p.plant_time_scale
         cues, used, dists = self._cue_set(targets, pos)
         goals = self._goals(cues, used, pos)
-        costs = costs_to_go(self.reach_gains, self.x, goals) if goals is not None else None
+        gains = self._reach_plan(self._motor.moving)
+        costs = costs_to_go(gains, self.x, goals) if goals is not None else None
         self.fields.step(cues, pausing, costs)
         f = self.fields.reach.output
         pause_on = self.fields.pause_level > p.pause_threshold
@@ -300,7 +305,10 @@ class NeuCFController:
         elif self.phase is not Phase.REACHED:
             self._target_id, self._target_cm = None, None
         self._nu = nu if reach else zeros
-        u = self._control_law(reach, goals, nu)
+        if p.horizon_rule == "plan":  # onset, or the target selected this step, may start a new plan
+            gains = self._reach_plan(self._motor.moving)
+        u = self._control_law(reach, goals, nu, gains)
+        self._clocks.tick()
         v = self.x[VEL].copy()
         self.x = self._A @ self.x + self._B @ u
         return v
@@ -348,16 +356,25 @@ class NeuCFController:
         self._capture_id = None
         return False
 
-    def _control_law(self, reach: bool, goals: Array | None, nu: Array) -> Array:
+    def _reach_plan(self, moving: bool) -> ControllerGains:
+        """The reach gains this step: the paper's horizon (horizon.py) takes them at the plan's
+        time to go; our receding horizon always at the start of a new plan."""
+        if self.params.horizon_rule != "plan":
+            return self.reach_gains
+        return gains_at(self.reach_gains, self._clocks.reach_to_go(moving, self._target_id, self._target_cm))
+
+    def _control_law(self, reach: bool, goals: Array | None, nu: Array, gains: ControllerGains) -> Array:
         """The plant's control: the target's own controller in the capture zone (the direction code
         is singular as r -> 0), the blend of the active neurons' policies while reaching, else the
         braking controller."""
+        brake_to_go = self._clocks.brake_to_go(not reach)  # the braking plan begins when reaching ends
         if reach and self._capture_id is not None:
             xs = self.x.copy()
             xs[GOAL] = self._target_cm
-            return -self.reach_gains.L0 @ xs
+            return -gains.L0 @ xs
         if reach:
-            return blended_command(self.reach_gains, self.x, goals, nu)
+            return blended_command(gains, self.x, goals, nu)
         xs = self.x.copy()
         xs[GOAL] = xs[POS]  # zero-displacement goal (the braking gains ignore position anyway)
-        return -self.stop_gains.L0 @ xs
+        stop = gains_at(self.stop_gains, brake_to_go) if self.params.horizon_rule == "plan" else self.stop_gains
+        return -stop.L0 @ xs

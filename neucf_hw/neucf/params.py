@@ -53,6 +53,9 @@ class NeuCFParams:
     pause: FieldParams = field(default_factory=_pause_field)
     inputs: InputParams = field(default_factory=InputParams)
     plant: PlantParams = field(default_factory=lambda: PlantParams(horizon=140, effort=1e-5))
+    # the plans' horizon (horizon.py): "plan", the paper's T_j = time to reach p_j (each plan's
+    # time-to-go runs down from plant.horizon steps); "receding", ours (always plant.horizon ahead)
+    horizon_rule: str = "receding"
     stop_horizon: int = 50  # steps of the braking (zero-displacement) controller
     stop_effort: float = 1e-5
     stop_nominal_speed: float = 80.0  # model units/s (= 16 cm/s real) for the braking gains' SDN moment
@@ -137,6 +140,8 @@ class NeuCFParams:
             raise ValueError(f"NeuCFParams.position_sync must be in (0, 1], got {self.position_sync}")
         if self.switch_rule not in ("model", "continuation"):
             raise ValueError(f"NeuCFParams.switch_rule must be 'model' or 'continuation', got {self.switch_rule!r}")
+        if self.horizon_rule not in ("plan", "receding"):
+            raise ValueError(f"NeuCFParams.horizon_rule must be 'plan' or 'receding', got {self.horizon_rule!r}")
         if self.switch_pause_s < 0:
             raise ValueError(f"NeuCFParams.switch_pause_s must be >= 0, got {self.switch_pause_s}")
         if not self.plan_tolerance_cm > 0:
