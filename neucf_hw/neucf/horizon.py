@@ -21,7 +21,7 @@ forward pass, and the tail of one solution is the usual approximation.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from .policy import ControllerGains
 
