@@ -89,6 +89,7 @@ class NeuCFController:
         self._onset_marked = False
         self._known_at_onset: list[tuple[float, float]] | None = None  # target places known when moving began
         self._switch_pause_until = -math.inf
+        self._frozen = False  # a stop's pause holds the plan (stop_rule "freeze")
         p = self.params
         self._clocks = PlanClocks(p.plant.horizon, p.stop_horizon, p.plant_fraction, p.release_cm)
         self.history.clear()
@@ -126,8 +127,8 @@ class NeuCFController:
                 vsum += self._substep(targets, stop_present, pausing)
             v = self._command(vsum / n / p.plant_time_scale, pos, n)
             self._last_velocity = (float(v[0]), float(v[1]))
-            if p.tracking and self.phase is Phase.REACHED:
-                ref = pos.copy()  # reached in this call: hold where the hand is (the tracker adds nothing)
+            if p.tracking and self._holding():
+                ref = pos.copy()  # reached or frozen in this call: hold where the hand is (the tracker adds nothing)
         out = ControlOutput(
             velocity_cm_s=self._last_velocity,
             reference_cm=(float(ref[0]), float(ref[1])),
@@ -154,8 +155,8 @@ class NeuCFController:
         if not p.tracking:
             self.x[POS] += p.position_sync * (measured - self.x[POS])
             return
-        if self.phase is Phase.REACHED:  # holding: the reference is where the hand comes to rest, so
-            self.x[POS] = measured  # the tracker adds nothing to the guarded hold (never pulls away)
+        if self._holding():  # the reference is where the hand comes to rest, so the tracker adds
+            self.x[POS] = measured  # nothing to the guarded hold or the stop (never pulls back)
             return
         gap = self.x[POS] - measured
         d = float(np.hypot(*gap))
@@ -307,11 +308,26 @@ class NeuCFController:
         self._nu = nu if reach else zeros
         if p.horizon_rule == "plan":  # onset, or the target selected this step, may start a new plan
             gains = self._reach_plan(self._motor.moving)
-        u = self._control_law(reach, goals, nu, gains)
+        self._frozen = pause_on and self._freezes(stop_present)
+        if self._frozen:
+            self._come_to_rest()  # the reference code's gate: the plan does not advance while suppressed
+            u = np.zeros(2)
+        else:
+            u = self._control_law(reach, goals, nu, gains)
         self._clocks.tick()
         v = self.x[VEL].copy()
         self.x = self._A @ self.x + self._B @ u
         return v
+
+    def _holding(self) -> bool:
+        """The hand is to come to rest where it is: reached, or a frozen plan (stop_rule)."""
+        return self.phase is Phase.REACHED or self._frozen
+
+    def _freezes(self, stop_cue: bool) -> bool:
+        """Whether the pause's suppression freezes the plan (params.stop_rule): a stop signal's
+        does under "freeze"; a switch's independent pause only with freeze_on_switch_pause."""
+        p = self.params
+        return p.stop_rule == "freeze" and (stop_cue or p.freeze_on_switch_pause)
 
     def _cue_set(self, targets: list[BeaconState], pos: Array) -> tuple[list[TargetCue], list[BeaconState], Array]:
         """The targets the fields are given: none while a reached target's scene stands still; on

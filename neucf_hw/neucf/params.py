@@ -56,6 +56,12 @@ class NeuCFParams:
     # the plans' horizon (horizon.py): "plan", the paper's T_j = time to reach p_j (each plan's
     # time-to-go runs down from plant.horizon steps); "receding", ours (always plant.horizon ahead)
     horizon_rule: str = "receding"
+    # how a stop signal's pause halts the hand (MODEL.md, "Pause field and stopping"): "freeze", the
+    # reference code's gate: the plan does not advance while the reach field is suppressed, and the
+    # arm comes to rest at it; "brake", ours: the braking controller brings the model plant to rest.
+    # A switch's independent pause brakes either way unless freeze_on_switch_pause.
+    stop_rule: str = "freeze"
+    freeze_on_switch_pause: bool = False
     stop_horizon: int = 50  # steps of the braking (zero-displacement) controller
     stop_effort: float = 1e-5
     stop_nominal_speed: float = 80.0  # model units/s (= 16 cm/s real) for the braking gains' SDN moment
@@ -142,6 +148,8 @@ class NeuCFParams:
             raise ValueError(f"NeuCFParams.switch_rule must be 'model' or 'continuation', got {self.switch_rule!r}")
         if self.horizon_rule not in ("plan", "receding"):
             raise ValueError(f"NeuCFParams.horizon_rule must be 'plan' or 'receding', got {self.horizon_rule!r}")
+        if self.stop_rule not in ("brake", "freeze"):
+            raise ValueError(f"NeuCFParams.stop_rule must be 'brake' or 'freeze', got {self.stop_rule!r}")
         if self.switch_pause_s < 0:
             raise ValueError(f"NeuCFParams.switch_pause_s must be >= 0, got {self.switch_pause_s}")
         if not self.plan_tolerance_cm > 0:

@@ -4,10 +4,11 @@
 
 switch_1 and switch_2, every setup, NeuCF only, on the embedded lockstep emulator through the
 real sockets and camera. Each variant changes one thing from the default (position path, the
-model's switching rule, our receding horizon, governor off): the command path, the switching rule,
-the horizon (the paper's: each plan's time to reach p_j runs down, horizon.py), the governor (on the
-twist path, where it acts). A second table puts the horizon and the clocks beside the stop (the
-stop path) and the two-target choice (static_2): the paper's horizon paced by its plan's duration
+model's switching rule, our receding horizon, governor off, a stop freezes the plan): the command
+path, the switching rule, the governor (on the twist path, where it acts), the horizon (the paper's:
+each plan's time to reach p_j runs down, horizon.py), a switch's pause freezing the plan too. A
+second table puts the stop rule, the horizon and the clocks beside the stop (the stop path) and the
+two-target choice (static_2): the stop braked by our controller, the paper's horizon paced by its plan's duration
 (a faster plant clock, 8 real s per model s, and a 472-step plan: the same 18.9 s plan in real
 time, with the plant's muscle lag 3.4x shorter in real time) against the same clock under our
 receding horizon. Prints Markdown tables (mean +- sd over runs).
@@ -41,13 +42,15 @@ VARIANTS = [  # (label, command path, params)
     ("switching: ours (continuation only)", "position", replace(BASE, switch_rule="continuation")),
     ("governor on (twist path)", "twist", replace(BASE, governor=GovernorParams.tuned())),
     ("horizon: the paper's (time to reach p_j)", "position", replace(BASE, horizon_rule="plan")),
+    ("a switch's pause freezes the plan too", "position", replace(BASE, freeze_on_switch_pause=True)),
 ]
 PACED = dict(plant_time_scale=8.0, plant=replace(BASE.plant, horizon=472))
-STOP_VARIANTS = [  # the stop and the choice under the horizons and clocks
-    ("default: receding, clock 27, N 140", BASE),
-    ("paper's horizon, clock 27, N 140", replace(BASE, horizon_rule="plan")),
-    ("paper's horizon, clock 8, N 472", replace(BASE, horizon_rule="plan", **PACED)),
-    ("receding, clock 8, N 472", replace(BASE, **PACED)),
+STOP_VARIANTS = [  # the stop and the choice under the stop rules, horizons and clocks
+    ("default: freeze, receding, clock 27, N 140", BASE),
+    ("brake (ours), receding, clock 27, N 140", replace(BASE, stop_rule="brake")),
+    ("brake, paper's horizon, clock 27, N 140", replace(BASE, stop_rule="brake", horizon_rule="plan")),
+    ("brake, paper's horizon, clock 8, N 472", replace(BASE, stop_rule="brake", horizon_rule="plan", **PACED)),
+    ("brake, receding, clock 8, N 472", replace(BASE, stop_rule="brake", **PACED)),
 ]
 STOP_COLUMNS = ["Stop path (cm)", "Stops halted", "static_2: nearer target", "static_2 path (cm)",
                 "Run time stop / static_2 (s)"]
