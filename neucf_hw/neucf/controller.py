@@ -300,7 +300,9 @@ class NeuCFController:
         evidence = Evidence(bool(cues), pause_on, speed, float(f.max()), bool(nu_init.any()), bool(nu_cont.any()),
                             captured, stop_cue=stop_present)
         self._motor, reach = next_motor_state(self._motor, evidence, self._rules)
-        nu = nu_cont if self._motor.moving else nu_init
+        # the blend is over the reference's active set; only a movement under way whose bump is in
+        # transition (nothing above active_threshold) follows the neurons above continuation_threshold
+        nu = nu_cont if self._motor.moving and not nu_init.any() else nu_init
         if reach:
             reach = self._select_target(used, dists, cues, nu, speed, targets, captured)
         elif self.phase is not Phase.REACHED:

@@ -74,7 +74,7 @@ class NeuCFParams:
     # decisions
     active_threshold: float = 0.2  # f(u) above this: neuron's controller is active
     initiation_threshold: float = 0.9  # max f(u) above this: movement starts
-    continuation_threshold: float = 0.05  # once moving, neurons above this stay in the blend
+    continuation_threshold: float = 0.05  # once moving and nothing is above active_threshold, the blend is over these
     continuation_hold_s: float = 0.5  # once moving, a gap with nothing above it this long ends the movement
     pause_threshold: float = 0.5  # mean pause output above this: stop
     # arm mapping
