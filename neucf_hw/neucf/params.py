@@ -67,9 +67,10 @@ class NeuCFParams:
     stop_nominal_speed: float = 80.0  # model units/s (= 16 cm/s real) for the braking gains' SDN moment
     # clock
     time_scale: float = 5.0  # field clock: one field step = plant.dt * time_scale real s (25 ms)
-    # real seconds per plant model second (slower plant: larger): 27 puts the mean run of the 90-run
-    # set near the paper's 27.5 s (MODEL.md, "Clock"); 8 was our earlier, faster pace
-    plant_time_scale: float = 27.0
+    # real seconds per plant model second (slower plant: larger): 30 puts the mean run of the 90-run
+    # set near the paper's 27.5 s, with the switch runs inside their 36 s limit (MODEL.md, "Clock");
+    # 8 was our earlier, faster pace
+    plant_time_scale: float = 30.0
     max_substeps: int = 40  # per step() call; a longer gap is skipped, not replayed
     # decisions
     active_threshold: float = 0.2  # f(u) above this: neuron's controller is active
