@@ -70,8 +70,10 @@ class EmulatorWorld(World):
         self._pipeline_cls = BeaconPipeline
         self.pipeline = BeaconPipeline(self.calib)
         # lockstep: emulated time stands still between the runner's steps, however long the host
-        # takes, so the driver's wall-clock watchdog must not stop the arm in between
-        self.arm = open_arm(arm_url + ("&" if "?" in arm_url else "?") + f"watchdog_ms={LOCKSTEP_WATCHDOG_MS}")
+        # takes, so neither the driver's wall-clock watchdog nor the arm's connection watchdog may
+        # stop the arm in between (a host stalled 2.5 s once stopped a run's motion under load)
+        self.arm = open_arm(arm_url + ("&" if "?" in arm_url else "?")
+                            + f"watchdog_ms={LOCKSTEP_WATCHDOG_MS}&connection_timeout_ms={LOCKSTEP_WATCHDOG_MS}")
         self._last_frame_t = -1e9
         self._states: list[BeaconState] = []
         self._time = state.time_s  # emulator time moves only in wait(), so it is known here

@@ -9,9 +9,8 @@ path, the switching rule, the governor (on the twist path, where it acts), the h
 each plan's time to reach p_j runs down, horizon.py), a switch's pause freezing the plan too. A
 second table puts the stop rule, the horizon and the clocks beside the stop (the stop path) and the
 two-target choice (static_2): the stop braked by our controller, the paper's horizon paced by its plan's duration
-(a faster plant clock, 8 real s per model s, and a 472-step plan: the same 18.9 s plan in real
-time, with the plant's muscle lag 3.4x shorter in real time) against the same clock under our
-receding horizon. Prints Markdown tables (mean +- sd over runs).
+(a faster plant clock, 8 real s per model s, and a plan as long in real time, with the plant's
+muscle lag 3-4x shorter in real time) against the same clock under our receding horizon. Prints Markdown tables (mean +- sd over runs).
 """
 from __future__ import annotations
 
@@ -44,13 +43,16 @@ VARIANTS = [  # (label, command path, params)
     ("horizon: the paper's (time to reach p_j)", "position", replace(BASE, horizon_rule="plan")),
     ("a switch's pause freezes the plan too", "position", replace(BASE, freeze_on_switch_pause=True)),
 ]
-PACED = dict(plant_time_scale=8.0, plant=replace(BASE.plant, horizon=472))
+# the same plan in real time on a faster plant clock: 8 real s per model s, N steps as long
+PACED_N = round(BASE.plant.horizon * BASE.plant_time_scale / 8.0)
+PACED = dict(plant_time_scale=8.0, plant=replace(BASE.plant, horizon=PACED_N))
+_CLOCK = f"clock {BASE.plant_time_scale:g}, N {BASE.plant.horizon}"
 STOP_VARIANTS = [  # the stop and the choice under the stop rules, horizons and clocks
-    ("default: freeze, receding, clock 27, N 140", BASE),
-    ("brake (ours), receding, clock 27, N 140", replace(BASE, stop_rule="brake")),
-    ("brake, paper's horizon, clock 27, N 140", replace(BASE, stop_rule="brake", horizon_rule="plan")),
-    ("brake, paper's horizon, clock 8, N 472", replace(BASE, stop_rule="brake", horizon_rule="plan", **PACED)),
-    ("brake, receding, clock 8, N 472", replace(BASE, stop_rule="brake", **PACED)),
+    (f"default: freeze, receding, {_CLOCK}", BASE),
+    (f"brake (ours), receding, {_CLOCK}", replace(BASE, stop_rule="brake")),
+    (f"brake, paper's horizon, {_CLOCK}", replace(BASE, stop_rule="brake", horizon_rule="plan")),
+    (f"brake, paper's horizon, clock 8, N {PACED_N}", replace(BASE, stop_rule="brake", horizon_rule="plan", **PACED)),
+    (f"brake, receding, clock 8, N {PACED_N}", replace(BASE, stop_rule="brake", **PACED)),
 ]
 STOP_COLUMNS = ["Stop path (cm)", "Stops halted", "static_2: nearer target", "static_2 path (cm)",
                 "Run time stop / static_2 (s)"]
