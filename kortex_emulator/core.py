@@ -69,8 +69,10 @@ class EmulatorCore:
         robot_config = RobotConfig(**robot_kwargs)
         if config.table_to_base is not None or config.plane_z_m is not None:
             robot_config = replace(robot_config, table_to_base=config.table_frame())
-        self.arm = ArmSim(robot_config)
+        #: The one robot lock: the arm's own (ArmSim holds it in every public method), the
+        #: physics clock's and the services'. One lock, so no lock order can be inverted.
         self.lock = threading.RLock()
+        self.arm = ArmSim(robot_config, lock=self.lock)
         self.clock = PhysicsClock(self.arm, self.lock, config.lockstep, config.physics_dt)
         self.notifier = Notifier()
         from .users import UserStore

@@ -6,7 +6,7 @@ to the joint effort limits. Plant: Pinocchio forward dynamics (ABA) with those t
 semi-implicit Euler (``qd += dt qdd; q += dt qd``), joint velocities clamped to the speed limits and
 positions to the position limits (a joint that hits its limit stops).
 
-Because the reference generators in :mod:`.motion` produce references that obey the same discrete
+Because the reference generators (:mod:`.motion_types`) produce references that obey the same discrete
 integration, a reference that starts on the state is tracked exactly (up to rounding) as long as
 no torque saturates. The arm uses that for its fast path (:meth:`JointDynamics.jump`): when the
 state sits on the reference (within ``ON_REF_Q`` / ``ON_REF_QD``) and the torques along the

@@ -18,6 +18,9 @@ from typing import Callable
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # run from a checkout
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "emulator_robot"))
+
+from arm_helpers import run_default_action, table_pose  # noqa: E402
 
 from kortex_emulator.robot import AngularWaypoint, ArmSim, CartesianWaypoint, RobotConfig
 from kortex_emulator.robot.dynamics import JointDynamics
@@ -34,7 +37,7 @@ def _best(fn: Callable[[], float], repeat: int) -> float:
 
 def _arm_at(x_cm: float, y_cm: float, **cfg) -> ArmSim:
     arm = ArmSim(RobotConfig(**cfg))
-    arm.reach_pose(arm.table_pose(x_cm, y_cm))
+    arm.reach_pose(table_pose(arm, x_cm, y_cm))
     arm.step(3000)
     return arm
 
@@ -70,7 +73,7 @@ def zone_cases(n: int, rep: int) -> tuple[list[tuple[str, float]], dict[str, flo
         arm = _arm_at(26, 12)
         _far_zones(arm)
         t = time.perf_counter()
-        arm.reach_pose(arm.table_pose(10, 35))
+        arm.reach_pose(table_pose(arm, 10, 35))
         return (time.perf_counter() - t) * 1e3
 
     rows = [("twist, 40 Hz stream, 3 protection zones", (n // 25) * 25 / _best(stream, rep))]
@@ -128,7 +131,7 @@ def main() -> None:
         def run() -> float:
             arm = _arm_at(26, 12)
             t = time.perf_counter()
-            arm.reach_pose(arm.table_pose(10, 35))
+            arm.reach_pose(table_pose(arm, 10, 35))
             plan_ms["reach_pose (26,12)->(10,35) cm"] = (time.perf_counter() - t) * 1e3
             return _stepped(arm, min(n, 1500), chunk) * n / min(n, 1500)
         return run
@@ -139,7 +142,7 @@ def main() -> None:
     def joint() -> float:
         arm = ArmSim(RobotConfig())
         t = time.perf_counter()
-        arm.run_default_action("Home")
+        run_default_action(arm, "Home")
         plan_ms["reach_joint_angles Home"] = (time.perf_counter() - t) * 1e3
         return _stepped(arm, n, CHUNK)
 
@@ -155,7 +158,7 @@ def main() -> None:
     # Planning: Kinova's 110-Waypoints examples (Gen3-lite lists) from Home, best of `rep`.
     def at_home() -> ArmSim:
         arm = ArmSim(RobotConfig())
-        arm.run_default_action("Home")
+        run_default_action(arm, "Home")
         arm.step(20000)
         return arm
 
@@ -192,7 +195,7 @@ def main() -> None:
 
     start = ArmSim(RobotConfig())
     t = time.perf_counter()
-    start.reach_pose(start.table_pose(27, 35))
+    start.reach_pose(table_pose(start, 27, 35))
     plan_ms["reach_pose start (26,4)->(27,35) cm"] = (time.perf_counter() - t) * 1e3
     t0, vmax = start.time, 0.0
     while start.busy:

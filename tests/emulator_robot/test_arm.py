@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
+from arm_helpers import DEFAULT_ACTIONS_DEG, run_default_action, table_pose, tool_table_cm
 from kortex_emulator.robot import (
-    DEFAULT_ACTIONS_DEG,
     ArmSim,
     CartesianWaypoint,
     MotionError,
@@ -35,15 +35,15 @@ def arm():
 
 
 def test_starts_at_planar_start_pose(arm):
-    assert np.allclose(arm.tool_table_cm(), (26, 4), atol=1e-4)
+    assert np.allclose(tool_table_cm(arm), (26, 4), atol=1e-4)
     assert not arm.busy and not arm.in_fault and arm.active_motion_id is None
     arm.step(1000)
-    assert np.allclose(arm.tool_table_cm(), (26, 4), atol=1e-4)  # holds still
+    assert np.allclose(tool_table_cm(arm), (26, 4), atol=1e-4)  # holds still
     assert arm.time == pytest.approx(1.0)
 
 
 def test_home_reaches_joint_angles(arm):
-    mid = arm.run_default_action("Home")
+    mid = run_default_action(arm, "Home")
     vmax = run(arm, chunk=2)
     err = (arm.joint_positions_deg() - DEFAULT_ACTIONS_DEG["Home"] + 180) % 360 - 180
     assert np.max(np.abs(err)) < 0.1
@@ -62,13 +62,13 @@ def test_wrapped_joint_target_and_duration(arm):
 
 
 def test_reach_pose_within_1mm_and_speed(arm):
-    target = arm.table_pose(27, 35)
+    target = table_pose(arm, 27, 35)
     arm.reach_pose(target)
     vmax = run(arm)
     assert np.linalg.norm(arm.tool_pose()[:3] - target[:3]) < 1e-3
     assert vmax <= LIMIT
     # Then a lateral move in the far region at full speed.
-    target2 = arm.table_pose(8, 30)
+    target2 = table_pose(arm, 8, 30)
     arm.reach_pose(target2, translation_speed=0.25)
     vmax = run(arm)
     assert np.linalg.norm(arm.tool_pose()[:3] - target2[:3]) < 1e-3
@@ -76,10 +76,10 @@ def test_reach_pose_within_1mm_and_speed(arm):
 
 
 def test_reach_pose_path_is_straight(arm):
-    arm.reach_pose(arm.table_pose(26, 20))
+    arm.reach_pose(table_pose(arm, 26, 20))
     run(arm)
-    a, b = np.array(arm.tool_pose()[:3]), arm.table_pose(10, 30)[:3]
-    arm.reach_pose(arm.table_pose(10, 30))
+    a, b = np.array(arm.tool_pose()[:3]), table_pose(arm, 10, 30)[:3]
+    arm.reach_pose(table_pose(arm, 10, 30))
     dev = 0.0
     while arm.busy:
         arm.step(5)
@@ -91,7 +91,7 @@ def test_reach_pose_path_is_straight(arm):
 
 def test_refusals(arm):
     with pytest.raises(MotionError) as e:
-        arm.reach_pose(arm.table_pose(27, 35), translation_speed=0.3)
+        arm.reach_pose(table_pose(arm, 27, 35), translation_speed=0.3)
     assert e.value.sub_code == "CONTROL_LARGE_SPEED"
     with pytest.raises(MotionError) as e:
         arm.reach_pose([1.5, 0, 0.2, 180, 0, 0])
@@ -103,7 +103,7 @@ def test_refusals(arm):
         arm.reach_joint_angles([0, 0, 0])
     assert e.value.sub_code == "CONTROL_ACTUATOR_COUNT_MISMATCH"
     with pytest.raises(MotionError) as e:
-        arm.reach_pose(arm.table_pose(27, 35), duration_s=0.2)
+        arm.reach_pose(table_pose(arm, 27, 35), duration_s=0.2)
     assert e.value.sub_code == "CONTROL_LARGE_SPEED"
     assert not arm.busy and arm.events == []
 
@@ -151,7 +151,7 @@ def test_stop_decelerates_to_rest(arm):
 
 
 def test_stop_during_joint_motion(arm):
-    arm.run_default_action("Home")
+    run_default_action(arm, "Home")
     arm.step(1500)
     arm.stop()
     run(arm)
@@ -159,7 +159,7 @@ def test_stop_during_joint_motion(arm):
 
 
 def test_estop_halts_and_faults(arm):
-    mid = arm.reach_pose(arm.table_pose(27, 35))
+    mid = arm.reach_pose(table_pose(arm, 27, 35))
     arm.step(800)
     q = arm.joint_positions_deg()
     arm.estop()
@@ -170,41 +170,41 @@ def test_estop_halts_and_faults(arm):
     assert arm.in_fault
     for call in (lambda: arm.reach_joint_angles(DEFAULT_ACTIONS_DEG["Home"]),
                  lambda: arm.set_twist([0.1, 0, 0], [0, 0, 0]),
-                 lambda: arm.reach_pose(arm.table_pose(26, 10))):
+                 lambda: arm.reach_pose(table_pose(arm, 26, 10))):
         with pytest.raises(MotionError) as e:
             call()
         assert e.value.sub_code == "ROBOT_IN_FAULT"
     arm.clear_faults()
-    arm.reach_pose(arm.table_pose(26, 10))
+    arm.reach_pose(table_pose(arm, 26, 10))
     run(arm)
-    assert np.allclose(arm.tool_table_cm(), (26, 10), atol=0.1)
+    assert np.allclose(tool_table_cm(arm), (26, 10), atol=0.1)
 
 
 def test_replaced_motion_aborts(arm):
-    first = arm.reach_pose(arm.table_pose(27, 35))
+    first = arm.reach_pose(table_pose(arm, 27, 35))
     arm.step(1000)
-    second = arm.reach_pose(arm.table_pose(10, 20))
+    second = arm.reach_pose(table_pose(arm, 10, 20))
     kinds = [(e.kind, e.motion_id) for e in arm.events]
     assert kinds == [("start", first), ("abort", first), ("start", second)]
     vmax = run(arm)
     assert vmax <= LIMIT
     assert arm.events[-1].kind == "end" and arm.events[-1].motion_id == second
-    assert np.linalg.norm(arm.tool_pose()[:3] - arm.table_pose(10, 20)[:3]) < 1e-3
+    assert np.linalg.norm(arm.tool_pose()[:3] - table_pose(arm, 10, 20)[:3]) < 1e-3
 
 
 def test_cartesian_waypoints(arm):
-    arm.reach_pose(arm.table_pose(26, 15))
+    arm.reach_pose(table_pose(arm, 26, 15))
     run(arm)
-    wps = [CartesianWaypoint(arm.table_pose(26, 25), blending_radius=0.03),
-           CartesianWaypoint(arm.table_pose(40, 30), blending_radius=0.0)]
+    wps = [CartesianWaypoint(table_pose(arm, 26, 25), blending_radius=0.03),
+           CartesianWaypoint(table_pose(arm, 40, 30), blending_radius=0.0)]
     assert arm.validate_waypoints(wps, "cartesian") == []
     arm.play_waypoints(wps, "cartesian")
     vmax = run(arm)
     assert vmax <= LIMIT
     assert np.linalg.norm(arm.tool_pose()[:3] - wps[-1].pose[:3]) < 1e-3
-    bad = arm.validate_waypoints([arm.table_pose(26, 20), [1.5, 0, 0.2, 180, 0, 0]], "cartesian")
+    bad = arm.validate_waypoints([table_pose(arm, 26, 20), [1.5, 0, 0.2, 180, 0, 0]], "cartesian")
     assert bad and bad[0][0] == 1 and bad[0][1] == "CONTROL_OUTSIDE_WORKSPACE"
-    bad = arm.validate_waypoints([CartesianWaypoint(arm.table_pose(26, 20), max_linear_speed=0.5)], "cartesian")
+    bad = arm.validate_waypoints([CartesianWaypoint(table_pose(arm, 26, 20), max_linear_speed=0.5)], "cartesian")
     assert bad[0][1] == "CONTROL_LARGE_SPEED"
 
 
@@ -234,7 +234,7 @@ def test_joint_speeds_brake_before_limit(arm):
 def test_low_level_follows_commands(arm):
     arm.set_low_level(True)
     with pytest.raises(MotionError) as e:
-        arm.reach_pose(arm.table_pose(26, 10))
+        arm.reach_pose(table_pose(arm, 26, 10))
     assert e.value.sub_code == "WRONG_SERVOING_MODE"
     q0 = arm.joint_positions_deg()
     vmax = 0.0
@@ -252,8 +252,8 @@ def test_low_level_follows_commands(arm):
 
 
 def test_ik_and_fk_api(arm):
-    q = arm.inverse_kinematics(arm.table_pose(30, 25))
-    assert np.allclose(arm.forward_kinematics(q)[:3], arm.table_pose(30, 25)[:3], atol=1e-6)
+    q = arm.inverse_kinematics(table_pose(arm, 30, 25))
+    assert np.allclose(arm.forward_kinematics(q)[:3], table_pose(arm, 30, 25)[:3], atol=1e-6)
     assert arm.joint_limits_deg.shape == (6, 2)
     assert arm.joint_speed_limits_deg_s.shape == (6,) and arm.joint_accel_limits_deg_s2.shape == (6,)
 
@@ -263,7 +263,7 @@ def test_angular_waypoints_with_durations_use_the_hard_limits(arm):
     than the default joint speed (28.65 deg/s), which only applies to waypoints without a duration."""
     from kortex_emulator.robot import AngularWaypoint
 
-    arm.run_default_action("Home")
+    run_default_action(arm, "Home")
     run(arm, chunk=10)
     poses = [(0.0, 344.0, 75.0, 360.0, 300.0, 0.0), (0.0, 21.0, 145.0, 272.0, 32.0, 273.0),
              (42.0, 334.0, 79.0, 241.0, 305.0, 56.0)]
@@ -300,14 +300,14 @@ def _scripted_session(arm: ArmSim) -> list[np.ndarray]:
             arm.step(5)
             out.append(np.concatenate([arm.dyn.q, arm.dyn.qd]))
 
-    arm.reach_pose(arm.table_pose(30, 20))
+    arm.reach_pose(table_pose(arm, 30, 20))
     go(2500)
     for k in range(40):
         arm.set_twist([0.05 * np.sin(k / 6), 0.08 * np.cos(k / 9), 0.0], [0, 0, 0])
         go(25)
     arm.stop()
     go(1000)
-    arm.run_default_action("Home")
+    run_default_action(arm, "Home")
     go(8000)
     return out
 
@@ -325,12 +325,12 @@ def test_fast_path_matches_step_by_step_simulation():
 
 
 def test_validated_waypoint_plan_is_reused(arm, monkeypatch):
-    arm.reach_pose(arm.table_pose(26, 15))
+    arm.reach_pose(table_pose(arm, 26, 15))
     run(arm)
     calls = []
     original = arm._plan_waypoints
     monkeypatch.setattr(arm, "_plan_waypoints", lambda *a: calls.append(1) or original(*a))
-    wps = [CartesianWaypoint(arm.table_pose(30, 25)), CartesianWaypoint(arm.table_pose(20, 30))]
+    wps = [CartesianWaypoint(table_pose(arm, 30, 25)), CartesianWaypoint(table_pose(arm, 20, 30))]
     assert arm.validate_waypoints(wps, "cartesian") == []
     assert arm.validate_waypoints(wps, "cartesian") == []  # same list, same state: cached
     arm.play_waypoints(wps, "cartesian")
@@ -348,7 +348,7 @@ def test_validated_waypoint_plan_is_reused(arm, monkeypatch):
 def test_reach_from_the_start_slows_only_near_the_singular_wrist(arm):
     """The start pose has the wrist at J4 = 0; the reach is slowed where the joint speeds bind
     (near the start), not along the whole path."""
-    target = arm.table_pose(27, 35)
+    target = table_pose(arm, 27, 35)
     arm.reach_pose(target)
     t0, p0 = arm.time, arm.tool_pose()[:3]
     speeds, qd_ratio = [], 0.0
@@ -380,9 +380,9 @@ def test_set_speed_limit_applies_to_twists_and_reaches(arm):
     arm.stop()
     run(arm)
     with pytest.raises(MotionError) as e:
-        arm.reach_pose(arm.table_pose(26, 30), translation_speed=0.2)
+        arm.reach_pose(table_pose(arm, 26, 30), translation_speed=0.2)
     assert e.value.sub_code == "CONTROL_LARGE_SPEED"
-    arm.reach_pose(arm.table_pose(26, 30))
+    arm.reach_pose(table_pose(arm, 26, 30))
     assert run(arm) <= 0.1
     with pytest.raises(ValueError):
         arm.set_speed_limit(0.0)

@@ -1,0 +1,144 @@
+"""Command validation: every refusal of a command's values, with the Kortex sub-code it answers.
+
+Joint angles in are degrees and may be wrapped to [0, 360): each maps to the unique equivalent in
+[-180, 180) (inside the joint limits, or refused with CONTROL_JOINT_POSITION_LIMIT). Speeds must
+be positive and at most their limit (CONTROL_INVALID_SPEED, CONTROL_LARGE_SPEED); durations >= 0,
+where 0 or None means "no duration" (CONTROL_INVALID_DURATION). Waypoint lists are checked one
+waypoint at a time, so that ``validate_waypoints`` can report every problem.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence, Union
+
+import numpy as np
+
+from .kinematics import IKError, Kinematics, pose_to_se3
+from .motion_types import Limits, MotionError
+from .robot_config import RobotConfig
+
+__all__ = [
+    "CartesianWaypoint",
+    "AngularWaypoint",
+    "WaypointProblem",
+    "vector",
+    "joint_limits_deg",
+    "joint_target",
+    "checked_speed",
+    "optional_duration",
+    "parse_waypoints",
+    "waypoint_problems",
+]
+
+WAYPOINT_KINDS = ("cartesian", "angular")
+
+#: One problem of a waypoint list: (waypoint index, or -1 for the whole list; sub-code name; message).
+WaypointProblem = tuple[int, str, str]
+
+
+@dataclass
+class CartesianWaypoint:
+    pose: Sequence[float]  # x, y, z m, theta deg
+    blending_radius: float = 0.0  # m
+    max_linear_speed: float | None = None  # m/s
+    max_angular_speed: float | None = None  # deg/s
+
+
+@dataclass
+class AngularWaypoint:
+    angles_deg: Sequence[float]
+    duration_s: float | None = None
+
+
+Waypoint = Union[CartesianWaypoint, AngularWaypoint]
+
+
+def vector(values, n: int, what: str) -> np.ndarray:
+    """``values`` as n finite floats (CONTROL_ACTUATOR_COUNT_MISMATCH for a wrong joint count)."""
+    arr = np.asarray(values, dtype=float).reshape(-1)
+    if arr.shape != (n,):
+        raise MotionError("CONTROL_ACTUATOR_COUNT_MISMATCH" if n == 6 and "joint" in what else "INVALID_PARAM",
+                          f"{what} needs {n} values, got {arr.size}")
+    if not np.all(np.isfinite(arr)):
+        raise MotionError("INVALID_PARAM", f"{what} has non-finite values")
+    return arr
+
+
+def joint_limits_deg(lim: Limits) -> np.ndarray:
+    """(6, 2) lower and upper joint limits, degrees."""
+    return np.degrees(np.stack([lim.q_lower, lim.q_upper], axis=1))
+
+
+def joint_target(lim: Limits, q_deg, check: bool = True) -> np.ndarray:
+    """Joint angles (deg, possibly wrapped) as radians in [-pi, pi); ``check``: inside the limits."""
+    q = vector(q_deg, 6, "joint angles")
+    q = (q + 180.0) % 360.0 - 180.0
+    q = np.radians(q)
+    if check:
+        bad = np.nonzero((q < lim.q_lower - 1e-9) | (q > lim.q_upper + 1e-9))[0]
+        if bad.size:
+            raise MotionError("CONTROL_JOINT_POSITION_LIMIT",
+                              f"joint(s) {bad.tolist()} target outside the limits {np.round(joint_limits_deg(lim)[bad], 1).tolist()}")
+    return q
+
+
+def checked_speed(value, limit: float, what: str) -> float:
+    v = float(value)
+    if not np.isfinite(v) or v <= 0:
+        raise MotionError("CONTROL_INVALID_SPEED", f"{what} must be positive, got {value}")
+    if v > limit * (1 + 1e-9):
+        raise MotionError("CONTROL_LARGE_SPEED", f"{what} {v} above the limit {limit}")
+    return v
+
+
+def optional_duration(value) -> float | None:
+    """A duration in seconds, or None for none (None or 0)."""
+    if value is None or value == 0:
+        return None
+    d = float(value)
+    if not np.isfinite(d) or d < 0:
+        raise MotionError("CONTROL_INVALID_DURATION", f"duration must be >= 0, got {value}")
+    return d
+
+
+def parse_waypoints(waypoints: list, kind: str) -> list[Waypoint]:
+    """Waypoint objects of ``kind`` ("cartesian" | "angular"); bare poses / angle lists are wrapped."""
+    if kind not in WAYPOINT_KINDS:
+        raise ValueError(f"kind must be 'cartesian' or 'angular', got {kind!r}")
+    if not waypoints:
+        raise MotionError("INVALID_PARAM", "empty waypoint list")
+    out: list[Waypoint] = []
+    for w in waypoints:
+        if kind == "cartesian":
+            out.append(w if isinstance(w, CartesianWaypoint) else CartesianWaypoint(pose=w))
+        else:
+            out.append(w if isinstance(w, AngularWaypoint) else AngularWaypoint(angles_deg=w))
+    return out
+
+
+def waypoint_problems(kin: Kinematics, lim: Limits, cfg: RobotConfig, q_start: np.ndarray,
+                      wps: list[Waypoint], kind: str) -> list[WaypointProblem]:
+    """Every waypoint's problem (values, limits, reachability; each pose's IK starts from the
+    previous waypoint's solution, the first from ``q_start``); empty = all valid."""
+    problems: list[WaypointProblem] = []
+    guess = q_start
+    for i, w in enumerate(wps):
+        try:
+            if isinstance(w, CartesianWaypoint):
+                target = pose_to_se3(vector(w.pose, 6, "pose"))
+                if w.blending_radius < 0:
+                    raise MotionError("INVALID_PARAM", "negative blending radius")
+                if w.max_linear_speed is not None:
+                    checked_speed(w.max_linear_speed, cfg.speed_limit, "linear speed (m/s)")
+                if w.max_angular_speed is not None:
+                    checked_speed(w.max_angular_speed, cfg.angular_speed_limit, "angular speed (deg/s)")
+                guess = kin.ik(target, guess=guess)
+            else:
+                guess = joint_target(lim, w.angles_deg)
+                optional_duration(w.duration_s)
+        except (MotionError, IKError) as err:
+            problems.append((i, err.sub_code, err.message))
+        except ValueError as err:  # a value numpy cannot read
+            problems.append((i, "INVALID_PARAM", str(err)))
+    return problems
