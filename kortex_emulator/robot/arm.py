@@ -63,11 +63,14 @@ from .snapshot import ArmSnapshot
 from .validation import (
     Waypoint,
     WaypointProblem,
-    checked_speed,
+    clamped_joint_speeds,
+    clamped_twist,
     joint_limits_deg,
     joint_target,
     optional_duration,
     parse_waypoints,
+    reach_joint_speeds,
+    reach_pose_speeds,
     vector,
     waypoint_problems,
 )
@@ -359,12 +362,7 @@ class ArmSim:
         with self._lock:
             self._check_ready()
             q1 = joint_target(self.lim, q_deg)
-            vmax = self.lim.qd_max.copy()
-            if speed_deg_s is not None and speed_deg_s != 0:
-                s = checked_speed(speed_deg_s, float(np.degrees(self.lim.qd_max.min())), "joint speed (deg/s)")
-                vmax = np.minimum(vmax, np.radians(s))
-            elif duration_s in (None, 0):
-                vmax = np.minimum(vmax, np.radians(self.config.default_joint_speed_deg_s))
+            vmax = reach_joint_speeds(self.lim, self.config, speed_deg_s, duration_s)
             plan = plan_joint_motion(self.kin, self.lim, self.q_ref, self.qd_ref, self.qdd_ref, q1, vmax,
                                      optional_duration(duration_s))
             return self._start(plan, MotionKind.JOINT_REACH)
@@ -374,10 +372,7 @@ class ArmSim:
         with self._lock:
             self._check_ready()
             target = pose_to_se3(vector(pose, 6, "pose"))
-            v = self.config.speed_limit if translation_speed in (None, 0) else checked_speed(
-                translation_speed, self.config.speed_limit, "translation speed (m/s)")
-            w = self.config.angular_speed_limit if orientation_speed in (None, 0) else checked_speed(
-                orientation_speed, self.config.angular_speed_limit, "orientation speed (deg/s)")
+            v, w = reach_pose_speeds(self.config, translation_speed, orientation_speed)
             plan = plan_cartesian_line(self.kin, self.lim, self.q_ref, self.qd_ref, target, v, np.radians(w),
                                        optional_duration(duration_s))
             return self._start(plan, MotionKind.CARTESIAN_REACH)
@@ -434,19 +429,7 @@ class ArmSim:
         """Tool twist; clamped to the linear / angular limits (direction kept)."""
         with self._lock:
             self._check_ready()
-            lin = vector(linear_m_s, 3, "linear velocity")
-            ang = np.radians(vector(angular_deg_s, 3, "angular velocity"))
-            if frame == "tool":
-                rot = self.kin.tool_se3(self.q_ref).rotation
-                lin, ang = rot @ lin, rot @ ang
-            elif frame != "base":
-                raise ValueError(f"frame must be 'base' or 'tool', got {frame!r}")
-            nl, na = np.linalg.norm(lin), np.linalg.norm(ang)
-            if nl > self.lim.lin_v:
-                lin *= self.lim.lin_v / nl
-            if na > self.lim.ang_v:
-                ang *= self.lim.ang_v / na
-            twist = np.concatenate([lin, ang])
+            twist = clamped_twist(self.kin, self.lim, self.q_ref, linear_m_s, angular_deg_s, frame)
             if self._kind is MotionKind.TWIST and isinstance(self._gen, TwistGenerator):
                 self._gen.set_target(twist)
                 return self._id or 0
@@ -460,10 +443,7 @@ class ArmSim:
         """Joint velocities (deg/s); scaled down uniformly if any exceeds its limit."""
         with self._lock:
             self._check_ready()
-            qd = np.radians(vector(speeds_deg_s, 6, "joint speeds"))
-            r = float(np.max(np.abs(qd) / self.lim.qd_max))
-            if r > 1.0:
-                qd /= r
+            qd = clamped_joint_speeds(self.lim, speeds_deg_s)
             if self._kind is MotionKind.JOINT_SPEEDS and isinstance(self._gen, JointVelocityGenerator):
                 self._gen.set_target(qd)
                 return self._id or 0

@@ -1,4 +1,5 @@
-"""Command validation: every refusal of a command's values, with the Kortex sub-code it answers.
+"""Command validation: every refusal of a command's values, with the Kortex sub-code it answers,
+and the clamping of online commands (twists, joint speeds) to their limits, direction kept.
 
 Joint angles in are degrees and may be wrapped to [0, 360): each maps to the unique equivalent in
 [-180, 180) (inside the joint limits, or refused with CONTROL_JOINT_POSITION_LIMIT). Speeds must
@@ -27,6 +28,10 @@ __all__ = [
     "joint_target",
     "checked_speed",
     "optional_duration",
+    "reach_joint_speeds",
+    "reach_pose_speeds",
+    "clamped_twist",
+    "clamped_joint_speeds",
     "parse_waypoints",
     "waypoint_problems",
 ]
@@ -100,6 +105,55 @@ def optional_duration(value) -> float | None:
     if not np.isfinite(d) or d < 0:
         raise MotionError("CONTROL_INVALID_DURATION", f"duration must be >= 0, got {value}")
     return d
+
+
+def reach_joint_speeds(lim: Limits, cfg: RobotConfig, speed_deg_s, duration_s) -> np.ndarray:
+    """Joint speed caps (rad/s) of a joint reach: ``speed_deg_s`` for every joint if given, else
+    the default joint speed unless a duration is given (then the hard limits)."""
+    vmax = lim.qd_max.copy()
+    if speed_deg_s is not None and speed_deg_s != 0:
+        s = checked_speed(speed_deg_s, float(np.degrees(lim.qd_max.min())), "joint speed (deg/s)")
+        vmax = np.minimum(vmax, np.radians(s))
+    elif duration_s in (None, 0):
+        vmax = np.minimum(vmax, np.radians(cfg.default_joint_speed_deg_s))
+    return vmax
+
+
+def reach_pose_speeds(cfg: RobotConfig, translation_speed, orientation_speed) -> tuple[float, float]:
+    """(m/s, deg/s) of a Cartesian reach: the given speeds, checked, or the limits."""
+    v = cfg.speed_limit if translation_speed in (None, 0) else checked_speed(
+        translation_speed, cfg.speed_limit, "translation speed (m/s)")
+    w = cfg.angular_speed_limit if orientation_speed in (None, 0) else checked_speed(
+        orientation_speed, cfg.angular_speed_limit, "orientation speed (deg/s)")
+    return v, w
+
+
+def clamped_twist(kin: Kinematics, lim: Limits, q_ref: np.ndarray, linear_m_s, angular_deg_s,
+                  frame: str) -> np.ndarray:
+    """(6,) base-frame twist (m/s, rad/s) of a twist command in ``frame`` ("base" | "tool", the
+    tool frame at ``q_ref``), each part scaled down to its limit."""
+    lin = vector(linear_m_s, 3, "linear velocity")
+    ang = np.radians(vector(angular_deg_s, 3, "angular velocity"))
+    if frame == "tool":
+        rot = kin.tool_se3(q_ref).rotation
+        lin, ang = rot @ lin, rot @ ang
+    elif frame != "base":
+        raise ValueError(f"frame must be 'base' or 'tool', got {frame!r}")
+    nl, na = np.linalg.norm(lin), np.linalg.norm(ang)
+    if nl > lim.lin_v:
+        lin *= lim.lin_v / nl
+    if na > lim.ang_v:
+        ang *= lim.ang_v / na
+    return np.concatenate([lin, ang])
+
+
+def clamped_joint_speeds(lim: Limits, speeds_deg_s) -> np.ndarray:
+    """Joint velocities (rad/s) of a joint-speed command, scaled down uniformly to the limits."""
+    qd = np.radians(vector(speeds_deg_s, 6, "joint speeds"))
+    r = float(np.max(np.abs(qd) / lim.qd_max))
+    if r > 1.0:
+        qd /= r
+    return qd
 
 
 def parse_waypoints(waypoints: list, kind: str) -> list[Waypoint]:
