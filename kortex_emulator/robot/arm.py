@@ -94,7 +94,7 @@ class MotionEvent:
 
 
 class ArmSim:
-    """One emulated arm. Thread-safe: every public method holds ``lock``.
+    """One emulated arm. Thread-safe: every public method holds the arm's lock.
 
     ``lock``: pass the owner's lock (``EmulatorCore`` passes its own) so that the arm and its
     owner share one lock: a thread holding it may call any method, and no lock order between
@@ -261,11 +261,12 @@ class ArmSim:
         """Follow the plan for up to ``left`` steps, to its end or to where it brakes for a zone."""
         k = plan.k
         m = min(left, plan.n - k)
-        if plan.brake_at is not None:  # a protection zone ahead
-            if k >= plan.brake_at:
-                self._brake(zone_brake(plan.brake_zone))
+        if plan.zone_stop is not None:  # a protection zone ahead
+            brake_row, zone_id = plan.zone_stop
+            if k >= brake_row:
+                self._brake(zone_brake(zone_id))
                 return 0
-            m = min(m, plan.brake_at - k)
+            m = min(m, brake_row - k)
         follow_plan(self.dyn, plan, k, m)
         plan.k = k + m
         self._steps += m

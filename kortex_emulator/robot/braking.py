@@ -99,9 +99,9 @@ class BrakeGuard:
         return self.zone_guard.heading_into(p, v, float(reach))
 
     def mark_plan(self, plan: PlannedMotion, lim: Limits, stride: int = 4) -> None:
-        """Set ``plan.brake_at`` / ``brake_zone``: where ``plan`` must brake to stop before its first
-        entry into a zone (``lim``: the physics-step limits)."""
-        plan.brake_at = plan.brake_zone = None
+        """Set ``plan.zone_stop``: where ``plan`` must brake to stop before its first entry into a
+        zone (``lim``: the physics-step limits)."""
+        plan.zone_stop = None
         if not self.zone_guard.zones:
             return
         idx = np.unique(np.r_[np.arange(0, plan.n, stride), plan.n - 1])
@@ -112,4 +112,4 @@ class BrakeGuard:
         k, zone_id = entry
         rows = plan.qd_now[idx[:k + 1]]
         j = brake_index(points, stride * lim.dt, k, lambda v: self.stop_distance(lim, v, rows, plan.cartesian))
-        plan.brake_at, plan.brake_zone = int(idx[j]), zone_id
+        plan.zone_stop = (int(idx[j]), zone_id)

@@ -121,8 +121,9 @@ def plan_angular_waypoints(
             for i in range(len(targets))
         ]
         for i, tr in enumerate(trajs):
-            if durations[i] is not None and tr.duration > durations[i] + lim.dt:
-                raise MotionError("CONTROL_LARGE_SPEED", f"waypoint {i}: duration {durations[i]} s too short")
+            wanted = durations[i]
+            if wanted is not None and tr.duration > wanted + lim.dt:
+                raise MotionError("CONTROL_LARGE_SPEED", f"waypoint {i}: duration {wanted} s too short")
         base = [min(trajs[i].duration, trajs[i + 1].duration) / 4 if blend else 0.0 for i in range(len(trajs) - 1)]
         blends = _Blends(kin, lim, trajs, starts, q0)
         ov = _overlaps_ok(blends.feasible, base)

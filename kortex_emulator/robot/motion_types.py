@@ -117,5 +117,5 @@ class PlannedMotion:
         self.cartesian = cartesian
         self.k = 0  # next row to follow
         self.n = len(q)
-        self.brake_at: int | None = None  # row at which to brake for a protection zone (see .braking)
-        self.brake_zone: int | None = None
+        #: (row at which to brake, zone id) for a protection zone on the path (see .braking)
+        self.zone_stop: tuple[int, int] | None = None

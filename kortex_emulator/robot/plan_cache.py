@@ -23,7 +23,7 @@ def plan_key(wps: list[Waypoint], kind: str, blend: bool, x_ref: np.ndarray, qdd
     """Everything a waypoint plan depends on besides the limits object (the cache key)."""
     if kind == "cartesian":
         cart = cast(list[CartesianWaypoint], wps)
-        items = tuple((tuple(float(v) for v in w.pose), float(w.blending_radius), w.max_linear_speed,
+        items: tuple = tuple((tuple(float(v) for v in w.pose), float(w.blending_radius), w.max_linear_speed,
                        w.max_angular_speed) for w in cart)
         blend = False  # Cartesian lists blend by their radii
     else:

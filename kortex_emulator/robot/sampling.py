@@ -4,7 +4,7 @@ the Cartesian planners. Units: rad, rad/s, m, m/s, SI."""
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from typing import Sequence, Union
 
 import numpy as np
 import pinocchio as pin
@@ -14,15 +14,19 @@ from .kinematics import Kinematics
 from .motion_types import MotionError
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+Vector = Union[Sequence[float], np.ndarray]
 
 __all__ = ["LWA", "rest_to_rest", "sample_positions", "finite_differences", "max_tool_speed"]
 
 
 def rest_to_rest(
-    start: Sequence[float], goal: Sequence[float], vmax, amax, jmax,
-    v0: Sequence[float] | None = None, a0: Sequence[float] | None = None,
+    start: Vector, goal: Vector, vmax: Vector, amax: Vector, jmax: Vector,
+    v0: Vector | None = None, a0: Vector | None = None,
     min_duration: float | None = None, phase: bool = True,
 ) -> Trajectory:
+    """Ruckig trajectory from ``start`` (at ``v0``, ``a0``; default rest) to rest at ``goal``
+    within the per-axis limits, phase-synchronised unless ``phase`` is False; at least
+    ``min_duration`` long if given. Raises MotionError (INVALID_PARAM) if Ruckig fails."""
     dofs = len(start)
     inp = InputParameter(dofs)
     inp.current_position = list(map(float, start))
@@ -61,7 +65,7 @@ def sample_positions(traj: Trajectory, dt: float, t0: float = 0.0, n: int | None
     return p
 
 
-def finite_differences(q: np.ndarray, q0: np.ndarray, qd0: np.ndarray, dt: float):
+def finite_differences(q: np.ndarray, q0: np.ndarray, qd0: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Backward differences, consistent with semi-implicit Euler: q_k = q_{k-1} + dt qd_k."""
     qd = np.diff(q, axis=0, prepend=q0[None, :]) / dt
     qdd = np.diff(qd, axis=0, prepend=qd0[None, :]) / dt
