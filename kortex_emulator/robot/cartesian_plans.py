@@ -135,7 +135,8 @@ def _ik_knots(kin: Kinematics, lim: Limits, q0: np.ndarray, pos: np.ndarray, rot
     return out
 
 
-def _path_spline(kin: Kinematics, lim: Limits, q0: np.ndarray, dq0: np.ndarray, poses: PoseFn, taus: np.ndarray):
+def _path_spline(kin: Kinematics, lim: Limits, q0: np.ndarray, dq0: np.ndarray, poses: PoseFn,
+                 taus: np.ndarray) -> tuple[ClampedSpline, np.ndarray]:
     """Joint-space cubic spline q(tau) through IK knots, refined until it follows the Cartesian
     path within PATH_TOL at every knot midpoint. ``dq0``: dq/dtau at the start (the path's own,
     not necessarily the current joint velocity); the path ends at rest."""
@@ -169,7 +170,7 @@ def _path_spline(kin: Kinematics, lim: Limits, q0: np.ndarray, dq0: np.ndarray, 
     raise MotionError("CONTROL_OUTSIDE_WORKSPACE", "path passes too close to a singularity")
 
 
-def _warp_and_sample(spline, q_end: np.ndarray, lim: Limits, q0: np.ndarray, qd0: np.ndarray, duration: float,
+def _warp_and_sample(spline: ClampedSpline, q_end: np.ndarray, lim: Limits, q0: np.ndarray, qd0: np.ndarray, duration: float,
                      fixed: bool) -> PlannedMotion:
     """Sample the spline at every physics step, slowed locally where joint speeds would exceed
     their limits (``fixed``: the nominal timing was asked for; refuse instead)."""

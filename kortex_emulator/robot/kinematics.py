@@ -18,13 +18,15 @@ from .model import JOINTS, TOOL_FRAME, build_model, reach_bound_m
 __all__ = [
     "IKError",
     "Kinematics",
+    "LWA",
     "pose_to_se3",
     "se3_to_pose",
     "rotation_from_euler_deg",
     "euler_deg_from_rotation",
 ]
 
-_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+#: The frame of every tool Jacobian: origin at the tool, axes of the base.
+LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
 def rotation_from_euler_deg(theta_deg) -> np.ndarray:
@@ -114,7 +116,7 @@ class Kinematics:
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         """(6, 6) tool Jacobian, rows = linear (m/s), angular (rad/s), base-aligned axes."""
-        return pin.computeFrameJacobian(self.model, self.data, q, self.tool_id, _LWA)
+        return pin.computeFrameJacobian(self.model, self.data, q, self.tool_id, LWA)
 
     def tool_twist(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         return self.jacobian(q) @ qd
@@ -218,7 +220,7 @@ class Kinematics:
         q = np.array(q, dtype=float)
         reg = 1e-10 * np.eye(6)
         for it in range(iters + 1):
-            jac = pin.computeFrameJacobian(model, data, q, fid, _LWA)
+            jac = pin.computeFrameJacobian(model, data, q, fid, LWA)
             cur = data.oMf[fid]
             e[:3] = tp - cur.translation
             e[3:] = pin.log3(tr @ cur.rotation.T)

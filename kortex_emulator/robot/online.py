@@ -12,9 +12,8 @@ import pinocchio as pin
 from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig, Synchronization
 from scipy.linalg.lapack import dposv as _dposv
 
-from .kinematics import Kinematics
+from .kinematics import LWA, Kinematics
 from .motion_types import Limits, OnlineGenerator
-from .sampling import LWA
 
 __all__ = ["TwistGenerator", "JointVelocityGenerator", "LowLevelGenerator", "braking_generator"]
 

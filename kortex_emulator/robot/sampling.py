@@ -10,13 +10,12 @@ import numpy as np
 import pinocchio as pin
 from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory
 
-from .kinematics import Kinematics
+from .kinematics import LWA, Kinematics
 from .motion_types import MotionError
 
-LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 Vector = Union[Sequence[float], np.ndarray]
 
-__all__ = ["LWA", "rest_to_rest", "sample_positions", "finite_differences", "max_tool_speed"]
+__all__ = ["rest_to_rest", "sample_positions", "finite_differences", "max_tool_speed"]
 
 
 def rest_to_rest(

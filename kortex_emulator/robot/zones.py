@@ -14,7 +14,7 @@ turned by its rotation matrix (columns: the zone's axes in the base frame). The 
 
 Either way the motion ends with ACTION_ABORT (see ``ABORT_SUB_CODE``) and the zone is reported
 REACHED. Low-level servoing is not guarded (the arm's high-level controller does not run).
-Pure geometry: no robot, no sockets; the arm (``arm.py``) asks the ``ZoneGuard``.
+Pure geometry: no robot, no sockets; the arm asks the ``ZoneGuard`` (see :mod:`.braking`).
 """
 from __future__ import annotations
 
