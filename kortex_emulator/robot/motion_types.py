@@ -50,29 +50,25 @@ class Limits:
 
 
 class MotionKind(enum.Enum):
-    """What the arm is running (the state of ``ArmSim``'s state machine besides IDLE)."""
+    """What the arm is running (the state of ``ArmSim``'s state machine besides IDLE).
 
-    JOINT_REACH = "joint reach"  # reach_joint_angles: a PlannedMotion
-    CARTESIAN_REACH = "Cartesian reach"  # reach_pose: a PlannedMotion
-    WAYPOINTS = "waypoints"  # play_waypoints: a PlannedMotion
-    TWIST = "twist"  # set_twist: a TwistGenerator
-    JOINT_SPEEDS = "joint speeds"  # set_joint_speeds: a JointVelocityGenerator
-    LOW_LEVEL = "low level"  # low-level servoing: a LowLevelGenerator, not a motion with an id
-    STOPPING = "stopping"  # braking to rest after stop() or an abort; no id
+    ``planned``: a PlannedMotion. ``guarded``: an online motion the arm aborts and brakes when it
+    heads into a joint limit, a protection zone or the workspace boundary (a stop already brakes;
+    low-level commands are the client's)."""
 
-    @property
-    def planned(self) -> bool:
-        return self in _PLANNED
+    #          label              planned guarded
+    JOINT_REACH = ("joint reach", True, False)  # reach_joint_angles
+    CARTESIAN_REACH = ("Cartesian reach", True, False)  # reach_pose
+    WAYPOINTS = ("waypoints", True, False)  # play_waypoints
+    TWIST = ("twist", False, True)  # set_twist: a TwistGenerator
+    JOINT_SPEEDS = ("joint speeds", False, True)  # set_joint_speeds: a JointVelocityGenerator
+    LOW_LEVEL = ("low level", False, False)  # low-level servoing: a LowLevelGenerator, no motion id
+    STOPPING = ("stopping", False, False)  # braking to rest after stop() or an abort; no motion id
 
-    @property
-    def guarded(self) -> bool:
-        """Online motions the arm aborts and brakes when they head into a joint limit, a protection
-        zone or the workspace boundary (a stop already brakes; low-level commands are the client's)."""
-        return self in _GUARDED
-
-
-_PLANNED = frozenset({MotionKind.JOINT_REACH, MotionKind.CARTESIAN_REACH, MotionKind.WAYPOINTS})
-_GUARDED = frozenset({MotionKind.TWIST, MotionKind.JOINT_SPEEDS})
+    def __init__(self, label: str, planned: bool, guarded: bool) -> None:
+        self.label = label
+        self.planned = planned  # plain attributes: read once per control block
+        self.guarded = guarded
 
 
 @runtime_checkable
