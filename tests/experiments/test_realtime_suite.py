@@ -2,8 +2,8 @@
 on its own thread, a fixed-rate 40 Hz loop), against the emulator in real time standing in for the
 lab, with a CPU hog running beside it. Every run ends within 1 cm of its target (stop: halted),
 the tool stays below 12 cm/s at the fast pace (scaled with the pace), and no command points away
-from the target while it holds a reached target. The five scenarios and six static_1 runs on the
-twist path at the fast pace, where the reversal was found (at the paper's pace a real-time run lasts
+from the target while it holds a reached target. The five scenarios on the twist and the position
+paths, and six static_1 runs on the twist path, at the fast pace, where the reversal was found (at the paper's pace a real-time run lasts
 up to 36 s, and under the hog the emulator drops physics lag)."""
 from __future__ import annotations
 
@@ -17,6 +17,7 @@ import pytest
 
 from kortex_emulator.config import CameraConfig
 from kortex_emulator.emulator import Emulator, loopback_config
+from neucf_hw.arm.driver import ArmDriver
 from neucf_hw.camera.cli import calibrate
 from neucf_hw.control import Pace
 from neucf_hw.experiments.runner import record_of, run_trial
@@ -34,9 +35,14 @@ FAST = NeuCFParams(plant_time_scale=8.0)  # the pace the reversal was found at (
 FAST_TWIST = replace(FAST, governor=GovernorParams.tuned())  # the twist path's default governor
 
 
-def peak_limit(params: NeuCFParams) -> float:
-    """12 cm/s at the fast pace, scaled with the plant's clock (the experiments' pace: 3.2 cm/s)."""
-    return 12.0 * FAST.plant_time_scale / params.plant_time_scale
+def peak_limit(params: NeuCFParams, command: str = "twist") -> float:
+    """12 cm/s at the fast pace, scaled with the plant's clock (the experiments' pace: 3.2 cm/s). On
+    the position path the driver's tracker may add its designed catch-up on top of the plan's speed:
+    track_gain_per_s x plan_tolerance_cm (the plan runs at most that far ahead of the hand)."""
+    limit = 12.0 * FAST.plant_time_scale / params.plant_time_scale
+    if command == "position":
+        limit += ArmDriver.track_gain_per_s * params.plan_tolerance_cm
+    return limit
 
 
 @pytest.fixture(scope="module")
@@ -109,23 +115,26 @@ def reversal_after_reached(result) -> float:
     return worst
 
 
-def check_run(result, params: NeuCFParams) -> dict:
+def check_run(result, params: NeuCFParams, command: str = "twist") -> dict:
     rec = record_of(result, "x.csv")
-    print(f"{result.scenario}/{result.setup}: error {rec.get('error_norm_cm')}, stopped {rec['stopped']}, "
+    print(f"{result.scenario}/{result.setup} ({command}): error {rec.get('error_norm_cm')}, stopped {rec['stopped']}, "
           f"peak {rec['peak_speed_cm_s']:.2f} cm/s, away after reached {reversal_after_reached(result):.3f} cm/s")
-    assert rec["peak_speed_cm_s"] < peak_limit(params)
+    assert rec["peak_speed_cm_s"] < peak_limit(params, command)
     assert reversal_after_reached(result) <= 1e-6
     return rec
 
 
+@pytest.mark.parametrize("command", ["twist", "position"])
 @pytest.mark.parametrize("name", ["static_1", "static_2", "stop", "switch_1", "switch_2"])
-def test_scenario_in_real_time_under_load(lab, name: str) -> None:
+def test_scenario_in_real_time_under_load(lab, name: str, command: str) -> None:
     sc = load_builtin(name)
     setup = at_fast_pace(sc.setups[0])
-    # the twist path at the fast pace (where the reversal was found): at the paper's pace a real-time run
-    # lasts up to 36 s and, under the hog, the emulator's physics drops lag, so long runs meet the limit
-    result = run_trial(lab, sc, setup, 1, "neucf", seed=1, neucf_params=FAST_TWIST, pace=Pace(command="twist"))
-    rec = check_run(result, FAST_TWIST)
+    # at the fast pace (where the reversal was found): at the paper's pace a real-time run lasts up to
+    # 36 s and, under the hog, the emulator's physics drops lag, so long runs meet the limit. Both
+    # command paths: the twist path with its governor, the position path (the paper's) without
+    params = FAST_TWIST if command == "twist" else FAST
+    result = run_trial(lab, sc, setup, 1, "neucf", seed=1, neucf_params=params, pace=Pace(command=command))
+    rec = check_run(result, params, command)
     if setup.expected.stop:
         assert rec["stopped"]
         return
