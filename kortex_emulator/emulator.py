@@ -28,7 +28,8 @@ class Emulator:
         self.core = EmulatorCore(self.config)
         table = ServiceTable()
         try:
-            for module in (session_service, base_service, cyclic_service, config_service, gripper, configuration,
+            self.cyclic = cyclic_service.register(table, self.core)
+            for module in (session_service, base_service, config_service, gripper, configuration,
                            protection_zones, sequences, users):
                 module.register(table, self.core)
         except ValueError:  # a preloaded entity was refused
@@ -40,6 +41,7 @@ class Emulator:
                                    self.config.udp_port, udp_timing=self._udp_timing if self.stall_log else None)
         self._scene_server = None
         self._scene_servicer = None
+        self._clock_socket = None  # lockstep: the clock's own socket (scene/clock_socket.py)
         self.scene_port: Optional[int] = None
         self.scene = None
 
@@ -61,7 +63,12 @@ class Emulator:
 
             self.scene = self.core.make_scene()
             self._scene_server, self.scene_port, self._scene_servicer = serve_scene(
-                self.core, self.scene, self.config.host, self.config.scene_port)
+                self.core, self.scene, self.config.host, self.config.scene_port, feedback=self.cyclic.feedback)
+            if self.config.lockstep:
+                from .scene.clock_socket import ClockSocket
+
+                self._clock_socket = ClockSocket(self._scene_servicer.advance, self.config.host)
+                self._scene_servicer.clock_port = self._clock_socket.port
         log.info("Gen3-lite emulator ready: %s (%s)", self.url, "lockstep" if self.config.lockstep else "real time")
         return self
 
@@ -83,6 +90,8 @@ class Emulator:
         return f"kortex://{user}:{password}@{self.config.host}:{self.port}{q}"
 
     def stop(self) -> None:
+        if self._clock_socket is not None:
+            self._clock_socket.stop()
         if self._scene_server is not None:
             self._scene_server.stop(grace=0.5).wait(1.0)
             self._scene_servicer.close()

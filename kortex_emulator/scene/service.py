@@ -5,8 +5,10 @@ import logging
 import math
 import threading
 from concurrent import futures
+from typing import Callable, Optional
 
 import grpc
+from google.protobuf.message import Message
 
 from neucf_hw.frame_ring import FrameRing
 from neucf_hw.pb import neucf_scene_pb2 as pb
@@ -26,10 +28,20 @@ def _beacon_pb(b) -> pb.Beacon:
     return pb.Beacon(id=b.id, kind=_KIND_TO_PB[b.kind], x_cm=b.x_cm, y_cm=b.y_cm)
 
 
+class AdvanceRefused(Exception):
+    """An advance that cannot run; ``code`` is the gRPC status it is answered with."""
+
+    def __init__(self, code: grpc.StatusCode, message: str) -> None:
+        super().__init__(message)
+        self.code = code
+
+
 class SceneServicer(pb_grpc.SceneServicer):
-    def __init__(self, core, scene: SceneModel) -> None:
+    def __init__(self, core, scene: SceneModel, feedback: Optional[Callable[[], Message]] = None) -> None:
         self.core = core
         self.scene = scene
+        self._feedback = feedback  # () -> BaseCyclic.Feedback of the arm now (AdvanceRequest.feedback)
+        self.clock_port = 0  # the lockstep clock's own socket, once it serves (clock_socket.py)
         self._ring = None  # FrameRing, made on the first SHARED_MEMORY request
         self._ring_lock = threading.Lock()
 
@@ -47,7 +59,7 @@ class SceneServicer(pb_grpc.SceneServicer):
         out = pb.SceneState(time_s=core.arm.time, lockstep=core.config.lockstep, physics_steps=core.clock.steps,
                             end_effector_x_cm=ee[0], end_effector_y_cm=ee[1], end_effector_z_m=z,
                             table_width_cm=self.scene.table_size_cm[0], table_height_cm=self.scene.table_size_cm[1],
-                            notifications_published=core.notifier.published)
+                            notifications_published=core.notifier.published, clock_port=self.clock_port)
         out.beacons.extend(_beacon_pb(b) for b in self.scene.beacons())
         return out
 
@@ -79,16 +91,27 @@ class SceneServicer(pb_grpc.SceneServicer):
         return pb.Empty()
 
     def Advance(self, request, context):
+        try:
+            return self.advance(request)
+        except AdvanceRefused as exc:
+            self._abort(context, exc.code, str(exc))
+
+    def advance(self, request: pb.AdvanceRequest) -> pb.SceneState:
+        """Run the lockstep clock (gRPC Advance and the clock's own socket, clock_socket.py)."""
         if not self.core.config.lockstep:
-            self._abort(context, grpc.StatusCode.FAILED_PRECONDITION,
-                        "Advance needs an emulator started with --lockstep (it runs in real time)")
+            raise AdvanceRefused(grpc.StatusCode.FAILED_PRECONDITION,
+                                 "Advance needs an emulator started with --lockstep (it runs in real time)")
         if not (math.isfinite(request.seconds) and 0 <= request.seconds <= 3600):
-            self._abort(context, grpc.StatusCode.INVALID_ARGUMENT, f"seconds {request.seconds} is not in [0, 3600]")
+            raise AdvanceRefused(grpc.StatusCode.INVALID_ARGUMENT, f"seconds {request.seconds} is not in [0, 3600]")
         published = self.core.notifier.published
         self.core.clock.advance(request.seconds)
         if self.core.notifier.published != published:  # on the wire before the answer (see the proto)
             self.core.notifier.flush()
         state = self._state()
+        if request.feedback:
+            if self._feedback is None:
+                raise AdvanceRefused(grpc.StatusCode.UNIMPLEMENTED, "this scene service has no cyclic feedback")
+            state.feedback = self._feedback().SerializeToString()
         if request.HasField("frame") and state.time_s >= request.frame_not_before_s:
             state.frame.CopyFrom(self._frame(request.frame))
         return state
@@ -146,9 +169,10 @@ class SceneServicer(pb_grpc.SceneServicer):
                 clock.advanced.wait(timeout=period)
 
 
-def serve_scene(core, scene: SceneModel, host: str, port: int) -> tuple[grpc.Server, int, SceneServicer]:
+def serve_scene(core, scene: SceneModel, host: str, port: int,
+                feedback: Optional[Callable[[], Message]] = None) -> tuple[grpc.Server, int, SceneServicer]:
     server = grpc.server(futures.ThreadPoolExecutor(max_workers=8, thread_name_prefix="scene"))
-    servicer = SceneServicer(core, scene)
+    servicer = SceneServicer(core, scene, feedback)
     pb_grpc.add_SceneServicer_to_server(servicer, server)
     bound = server.add_insecure_port(f"{host}:{port}")
     if bound == 0:

@@ -50,7 +50,7 @@ class CyclicService:
         self._reader = SnapshotReader(core.arm.model)
         self._frame_id = 0
 
-    def _feedback(self, frame_id: int | None = None) -> BaseCyclic_pb2.Feedback:
+    def feedback(self, frame_id: int | None = None) -> BaseCyclic_pb2.Feedback:
         snap = self.core.robot_snapshot()  # never waits for the robot lock
         tool = self._reader.tool(snap)
         fb = BaseCyclic_pb2.Feedback()
@@ -98,18 +98,19 @@ class CyclicService:
     def refresh(self, conn, msg):
         cmd = msg.parse(BaseCyclic_pb2.Command)
         self._command(conn, cmd)
-        return self._feedback(cmd.frame_id)
+        return self.feedback(cmd.frame_id)
 
     def refresh_command(self, conn, msg):
         self._command(conn, msg.parse(BaseCyclic_pb2.Command))
         return Common_pb2.Empty()
 
     def refresh_feedback(self, conn, msg):
-        return self._feedback()
+        return self.feedback()
 
 
-def register(table: ServiceTable, core: EmulatorCore) -> None:
+def register(table: ServiceTable, core: EmulatorCore) -> CyclicService:
     s = CyclicService(core)
     table.register(uid("BaseCyclic.Refresh"), s.refresh)
     table.register(uid("BaseCyclic.RefreshCommand"), s.refresh_command)
     table.register(uid("BaseCyclic.RefreshFeedback"), s.refresh_feedback)
+    return s

@@ -61,6 +61,7 @@ class KortexArm(ArmDriver):
         self._watchdog_stop = threading.Event()
         self._watchdog = threading.Thread(target=self._watch, name="arm-watchdog", daemon=True)
         self._position_cache: tuple[float, tuple[float, float]] = (0.0, (math.nan, math.nan))
+        self._held_feedback: Optional[bytes] = None  # see hold_feedback
         self.gripper = Gripper(self._call)  # arm.gripper(0.5), arm.gripper.open(), .close(), .state()
         if connect:
             self._connect()
@@ -168,6 +169,7 @@ class KortexArm(ArmDriver):
         failure, a second one after reconnecting included, comes out as an ArmError."""
         if self._closed:
             raise ArmConnectionError(f"{name}: the driver is closed", sub_code="DEVICE_DISCONNECTED")
+        self._held_feedback = None  # the arm may change from this call on
         timeout = self.options.rpc_timeout_s if timeout is None else timeout
         router = self._live_router(name, motion)
         try:
@@ -254,7 +256,11 @@ class KortexArm(ArmDriver):
     def feedback(self, deadline_s: Optional[float] = None) -> FeedbackSample:
         """One sample. Without ``deadline_s`` a UDP request that fails is repeated over TCP; with it
         (a cyclic loop's deadline) the sample comes over UDP within it or ``ArmTimeoutError`` is
-        raised (METHOD_TIMEOUT), since a sample fetched after the deadline is of no use to the loop."""
+        raised (METHOD_TIMEOUT), since a sample fetched after the deadline is of no use to the loop.
+        A sample given to ``hold_feedback`` since the last call is returned instead, once."""
+        held, self._held_feedback = self._held_feedback, None
+        if held is not None:
+            return self._sample(BaseCyclic_pb2.Feedback.FromString(held))
         router = self._udp_router if self._udp_router is not None and self._udp_router.connected else None
         if deadline_s is not None:
             return self._sample(self._feedback_by(router, deadline_s))
@@ -268,6 +274,14 @@ class KortexArm(ArmDriver):
         else:
             fb = self._call("BaseCyclic.RefreshFeedback", response_type=BaseCyclic_pb2.Feedback)
         return self._sample(fb)
+
+    def hold_feedback(self, payload: bytes) -> None:
+        """Keep a serialized BaseCyclic.Feedback that reached the caller another way, for the next
+        ``feedback()`` to return instead of asking the arm: a lockstep emulator's advance answers
+        the arm's state at its end, and while its clock stands still that state cannot change.
+        Any RPC to the arm first drops it (the arm may change from then on); an empty payload
+        holds nothing."""
+        self._held_feedback = payload or None
 
     def _feedback_by(self, udp: Optional[Router], deadline_s: float) -> BaseCyclic_pb2.Feedback:
         if not (math.isfinite(deadline_s) and deadline_s > 0):
@@ -479,6 +493,7 @@ class KortexArm(ArmDriver):
         while not self._watchdog_stop.wait(min(0.02, period / 4)):
             if self._streaming and time.monotonic() - self._last_velocity_t > period:
                 self._end_stream()
+                self._held_feedback = None
                 log.warning("no velocity command for %.0f ms: stopping the arm", self.options.watchdog_ms)
                 try:
                     if self._router is not None and self._router.connected:

@@ -1,12 +1,19 @@
-"""One exchange per control period with a lockstep emulator's scene service.
+"""One exchange per control period with a lockstep emulator's clock.
 
-A control period in lockstep costs the two Kortex exchanges a real arm costs (feedback over
-BaseCyclic/UDP, the twist over TCP: both stay on the driver's sockets) plus this one: the Advance
-that moves the emulator's clock also brings back the camera frame when one is due (rendered at
-the end of the advance, the instant the runner then looks at), so frames need no exchange of
-their own. A frame is thrown away and taken afresh when the scene changed after it was rendered
-(a scripted event at that instant), so what the camera shows is exactly what a separate request
-at that instant would show.
+A control period in lockstep costs the twist a real arm costs (Base.SendTwistCommand over the
+driver's TCP connection) plus this one exchange: the advance that moves the emulator's clock also
+brings back the arm's cyclic feedback at its end (a serialized BaseCyclic.Feedback, what
+RefreshFeedback would answer then; the driver returns it from its next ``feedback()``, see
+``KortexArm.hold_feedback``) and the camera frame when one is due (rendered at the end of the
+advance, the instant the runner then looks at), so neither needs an exchange of its own. While
+emulated time stands still the arm's state cannot change, so the feedback is the one a separate
+request would get. A frame is thrown away and taken afresh when the scene changed after it was
+rendered (a scripted event at that instant), so what the camera shows is exactly what a separate
+request at that instant would show.
+
+The exchange goes over the clock's own TCP socket when the emulator has one
+(``SceneState.clock_port``; kortex_emulator/scene/clock_socket.py), else over the scene
+service's gRPC Advance: the same request and answer, without gRPC's cost per call.
 
 An advance whose physics produced Kortex notifications (a motion's end) answers only after they
 are on the driver's connection; the driver is then brought up to date (``KortexArm.catch_up``),
@@ -15,32 +22,74 @@ wall-clock wait and the same outcome however loaded the machine is.
 """
 from __future__ import annotations
 
+import socket
 from typing import Optional
 
+from .. import clock_wire
 from ..camera.sources import Frame
+from ..kortex.framing import TcpFrameReader
+from ..pb import neucf_scene_pb2 as pb
+
+ADVANCE_TIMEOUT_S = 60.0
+_RECV_BYTES = 1 << 20  # an inline raw frame (an emulator on another host) is 1.5 MB
+
+
+class ClockLink:
+    """The client end of the lockstep clock's socket: one AdvanceRequest, one SceneState."""
+
+    def __init__(self, host: str, port: int, timeout_s: float = ADVANCE_TIMEOUT_S) -> None:
+        self._sock = socket.create_connection((host, port), timeout=5.0)
+        self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self._sock.settimeout(timeout_s)
+        self._reader = TcpFrameReader()
+        self.where = f"{host}:{port}"
+
+    def advance(self, request: pb.AdvanceRequest) -> pb.SceneState:
+        self._sock.sendall(clock_wire.pack(clock_wire.REQUEST, request))
+        frames: list[bytes] = []
+        while not frames:
+            data = self._sock.recv(_RECV_BYTES)
+            if not data:
+                raise ConnectionError(f"the emulator closed the lockstep clock's socket {self.where}")
+            frames = self._reader.feed(data)
+        reply = clock_wire.unpack(clock_wire.REPLY, frames[0], pb.AdvanceReply)
+        if reply.error:
+            raise RuntimeError(f"the emulator refused the advance: {reply.error}")
+        return reply.state
+
+    def close(self) -> None:
+        self._sock.close()
 
 
 class LockstepExchange:
-    """The Advance of an ``EmulatorWorld`` (its scene stub, camera source and driver)."""
+    """The advance of an ``EmulatorWorld`` (its scene stub, camera source and driver)."""
 
     def __init__(self, world, state) -> None:
         self.world = world
         self._published = state.notifications_published
         self._camera_in_use = False  # frames come with advances only once the runner looks
         self._frame: Optional[Frame] = None
+        self._feedback = hasattr(world.arm, "hold_feedback")
+        host = world.scene_target.rsplit(":", 1)[0].strip("[]")
+        self._link = ClockLink(host, state.clock_port) if state.clock_port else None
 
     def advance(self, seconds: float) -> float:
         """Run ``seconds`` of emulator time; returns the emulator time after it."""
         w = self.world
-        request = w._pb.AdvanceRequest(seconds=seconds)
+        request = pb.AdvanceRequest(seconds=seconds, feedback=self._feedback)
         if self._camera_in_use:
             request.frame.CopyFrom(w.source.request)
             request.frame_not_before_s = w._last_frame_t + 1.0 / w.camera_fps - 1e-9
-        state = w.scene.Advance(request, timeout=60.0)
+        if self._link is not None:
+            state = self._link.advance(request)
+        else:
+            state = w.scene.Advance(request, timeout=ADVANCE_TIMEOUT_S)
         self._frame = w.source.frame_of(state.frame) if state.HasField("frame") else None
         if state.notifications_published != self._published:
             self._published = state.notifications_published
             w.arm.catch_up()
+        if self._feedback:  # after catch_up: the driver drops a held sample at its next call
+            w.arm.hold_feedback(state.feedback)
         return state.time_s
 
     def frame_at(self, t: float) -> Optional[Frame]:
@@ -56,3 +105,7 @@ class LockstepExchange:
 
     def reset(self) -> None:
         self._camera_in_use, self._frame = False, None
+
+    def close(self) -> None:
+        if self._link is not None:
+            self._link.close()

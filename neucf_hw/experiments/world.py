@@ -121,6 +121,7 @@ class EmulatorWorld(World):
         try:
             self.arm.close()
         finally:
+            self._lockstep.close()
             self.source.close()
             self._channel.close()
 

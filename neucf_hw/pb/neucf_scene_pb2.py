@@ -24,17 +24,17 @@ _sym_db = _symbol_database.Default()
 
 
 
-DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x11neucf_scene.proto\x12\x0bneucf.scene\"\x07\n\x05\x45mpty\"W\n\x06\x42\x65\x61\x63on\x12\n\n\x02id\x18\x01 \x01(\r\x12%\n\x04kind\x18\x02 \x01(\x0e\x32\x17.neucf.scene.BeaconKind\x12\x0c\n\x04x_cm\x18\x03 \x01(\x01\x12\x0c\n\x04y_cm\x18\x04 \x01(\x01\"\x16\n\x08\x42\x65\x61\x63onId\x12\n\n\x02id\x18\x01 \x01(\r\"c\n\x12PlaceBeaconRequest\x12%\n\x04kind\x18\x01 \x01(\x0e\x32\x17.neucf.scene.BeaconKind\x12\x0c\n\x04x_cm\x18\x02 \x01(\x01\x12\x0c\n\x04y_cm\x18\x03 \x01(\x01\x12\n\n\x02id\x18\x04 \x01(\r\";\n\x11MoveBeaconRequest\x12\n\n\x02id\x18\x01 \x01(\r\x12\x0c\n\x04x_cm\x18\x02 \x01(\x01\x12\x0c\n\x04y_cm\x18\x03 \x01(\x01\"\xb6\x02\n\nSceneState\x12\x0e\n\x06time_s\x18\x01 \x01(\x01\x12\x10\n\x08lockstep\x18\x02 \x01(\x08\x12$\n\x07\x62\x65\x61\x63ons\x18\x03 \x03(\x0b\x32\x13.neucf.scene.Beacon\x12\x19\n\x11\x65nd_effector_x_cm\x18\x04 \x01(\x01\x12\x19\n\x11\x65nd_effector_y_cm\x18\x05 \x01(\x01\x12\x18\n\x10\x65nd_effector_z_m\x18\x06 \x01(\x01\x12\x15\n\rphysics_steps\x18\x07 \x01(\x04\x12\x16\n\x0etable_width_cm\x18\x08 \x01(\x01\x12\x17\n\x0ftable_height_cm\x18\t \x01(\x01\x12\x1f\n\x17notifications_published\x18\n \x01(\x04\x12\'\n\x05\x66rame\x18\x0b \x01(\x0b\x32\x18.neucf.scene.CameraFrame\"g\n\x0e\x41\x64vanceRequest\x12\x0f\n\x07seconds\x18\x01 \x01(\x01\x12(\n\x05\x66rame\x18\x02 \x01(\x0b\x32\x19.neucf.scene.FrameRequest\x12\x1a\n\x12\x66rame_not_before_s\x18\x03 \x01(\x01\">\n\x10SharedMemorySlot\x12\x0c\n\x04path\x18\x01 \x01(\t\x12\x0e\n\x06offset\x18\x02 \x01(\x04\x12\x0c\n\x04size\x18\x03 \x01(\x04\"R\n\x0c\x46rameRequest\x12,\n\x08\x65ncoding\x18\x01 \x01(\x0e\x32\x1a.neucf.scene.FrameEncoding\x12\x14\n\x0cjpeg_quality\x18\x02 \x01(\r\"\xbd\x01\n\x0b\x43\x61meraFrame\x12\r\n\x05width\x18\x01 \x01(\r\x12\x0e\n\x06height\x18\x02 \x01(\r\x12,\n\x08\x65ncoding\x18\x03 \x01(\x0e\x32\x1a.neucf.scene.FrameEncoding\x12\x0c\n\x04\x64\x61ta\x18\x04 \x01(\x0c\x12\x0e\n\x06time_s\x18\x05 \x01(\x01\x12\r\n\x05index\x18\x06 \x01(\x04\x12\x34\n\rshared_memory\x18\x07 \x01(\x0b\x32\x1d.neucf.scene.SharedMemorySlot\"\"\n\nPixelPoint\x12\t\n\x01u\x18\x01 \x01(\x01\x12\t\n\x01v\x18\x02 \x01(\x01\"\xc1\x01\n\nCameraInfo\x12\r\n\x05width\x18\x01 \x01(\r\x12\x0e\n\x06height\x18\x02 \x01(\r\x12\x0b\n\x03\x66ps\x18\x03 \x01(\x01\x12\x31\n\x10table_corners_px\x18\x04 \x03(\x0b\x32\x17.neucf.scene.PixelPoint\x12\x10\n\x08\x66ocal_px\x18\x05 \x01(\x01\x12\x13\n\x0bprincipal_u\x18\x06 \x01(\x01\x12\x13\n\x0bprincipal_v\x18\x07 \x01(\x01\x12\x18\n\x10\x63\x61mera_height_cm\x18\x08 \x01(\x01*?\n\nBeaconKind\x12\x1b\n\x17\x42\x45\x41\x43ON_KIND_UNSPECIFIED\x10\x00\x12\n\n\x06TARGET\x10\x01\x12\x08\n\x04STOP\x10\x02*\\\n\rFrameEncoding\x12\x18\n\x14\x45NCODING_UNSPECIFIED\x10\x00\x12\x0b\n\x07RAW_BGR\x10\x01\x12\x08\n\x04JPEG\x10\x02\x12\x07\n\x03PNG\x10\x03\x12\x11\n\rSHARED_MEMORY\x10\x04\x32\xc2\x04\n\x05Scene\x12\x37\n\x08GetState\x12\x12.neucf.scene.Empty\x1a\x17.neucf.scene.SceneState\x12\x43\n\x0bPlaceBeacon\x12\x1f.neucf.scene.PlaceBeaconRequest\x1a\x13.neucf.scene.Beacon\x12\x41\n\nMoveBeacon\x12\x1e.neucf.scene.MoveBeaconRequest\x1a\x13.neucf.scene.Beacon\x12\x39\n\x0cRemoveBeacon\x12\x15.neucf.scene.BeaconId\x1a\x12.neucf.scene.Empty\x12\x36\n\x0c\x43learBeacons\x12\x12.neucf.scene.Empty\x1a\x12.neucf.scene.Empty\x12?\n\x07\x41\x64vance\x12\x1b.neucf.scene.AdvanceRequest\x1a\x17.neucf.scene.SceneState\x12<\n\rGetCameraInfo\x12\x12.neucf.scene.Empty\x1a\x17.neucf.scene.CameraInfo\x12?\n\x08GetFrame\x12\x19.neucf.scene.FrameRequest\x1a\x18.neucf.scene.CameraFrame\x12\x45\n\x0cStreamFrames\x12\x19.neucf.scene.FrameRequest\x1a\x18.neucf.scene.CameraFrame0\x01\x62\x06proto3')
+DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x11neucf_scene.proto\x12\x0bneucf.scene\"\x07\n\x05\x45mpty\"W\n\x06\x42\x65\x61\x63on\x12\n\n\x02id\x18\x01 \x01(\r\x12%\n\x04kind\x18\x02 \x01(\x0e\x32\x17.neucf.scene.BeaconKind\x12\x0c\n\x04x_cm\x18\x03 \x01(\x01\x12\x0c\n\x04y_cm\x18\x04 \x01(\x01\"\x16\n\x08\x42\x65\x61\x63onId\x12\n\n\x02id\x18\x01 \x01(\r\"c\n\x12PlaceBeaconRequest\x12%\n\x04kind\x18\x01 \x01(\x0e\x32\x17.neucf.scene.BeaconKind\x12\x0c\n\x04x_cm\x18\x02 \x01(\x01\x12\x0c\n\x04y_cm\x18\x03 \x01(\x01\x12\n\n\x02id\x18\x04 \x01(\r\";\n\x11MoveBeaconRequest\x12\n\n\x02id\x18\x01 \x01(\r\x12\x0c\n\x04x_cm\x18\x02 \x01(\x01\x12\x0c\n\x04y_cm\x18\x03 \x01(\x01\"\xdc\x02\n\nSceneState\x12\x0e\n\x06time_s\x18\x01 \x01(\x01\x12\x10\n\x08lockstep\x18\x02 \x01(\x08\x12$\n\x07\x62\x65\x61\x63ons\x18\x03 \x03(\x0b\x32\x13.neucf.scene.Beacon\x12\x19\n\x11\x65nd_effector_x_cm\x18\x04 \x01(\x01\x12\x19\n\x11\x65nd_effector_y_cm\x18\x05 \x01(\x01\x12\x18\n\x10\x65nd_effector_z_m\x18\x06 \x01(\x01\x12\x15\n\rphysics_steps\x18\x07 \x01(\x04\x12\x16\n\x0etable_width_cm\x18\x08 \x01(\x01\x12\x17\n\x0ftable_height_cm\x18\t \x01(\x01\x12\x1f\n\x17notifications_published\x18\n \x01(\x04\x12\'\n\x05\x66rame\x18\x0b \x01(\x0b\x32\x18.neucf.scene.CameraFrame\x12\x10\n\x08\x66\x65\x65\x64\x62\x61\x63k\x18\x0c \x01(\x0c\x12\x12\n\nclock_port\x18\r \x01(\r\"E\n\x0c\x41\x64vanceReply\x12&\n\x05state\x18\x01 \x01(\x0b\x32\x17.neucf.scene.SceneState\x12\r\n\x05\x65rror\x18\x02 \x01(\t\"y\n\x0e\x41\x64vanceRequest\x12\x0f\n\x07seconds\x18\x01 \x01(\x01\x12(\n\x05\x66rame\x18\x02 \x01(\x0b\x32\x19.neucf.scene.FrameRequest\x12\x1a\n\x12\x66rame_not_before_s\x18\x03 \x01(\x01\x12\x10\n\x08\x66\x65\x65\x64\x62\x61\x63k\x18\x04 \x01(\x08\">\n\x10SharedMemorySlot\x12\x0c\n\x04path\x18\x01 \x01(\t\x12\x0e\n\x06offset\x18\x02 \x01(\x04\x12\x0c\n\x04size\x18\x03 \x01(\x04\"R\n\x0c\x46rameRequest\x12,\n\x08\x65ncoding\x18\x01 \x01(\x0e\x32\x1a.neucf.scene.FrameEncoding\x12\x14\n\x0cjpeg_quality\x18\x02 \x01(\r\"\xbd\x01\n\x0b\x43\x61meraFrame\x12\r\n\x05width\x18\x01 \x01(\r\x12\x0e\n\x06height\x18\x02 \x01(\r\x12,\n\x08\x65ncoding\x18\x03 \x01(\x0e\x32\x1a.neucf.scene.FrameEncoding\x12\x0c\n\x04\x64\x61ta\x18\x04 \x01(\x0c\x12\x0e\n\x06time_s\x18\x05 \x01(\x01\x12\r\n\x05index\x18\x06 \x01(\x04\x12\x34\n\rshared_memory\x18\x07 \x01(\x0b\x32\x1d.neucf.scene.SharedMemorySlot\"\"\n\nPixelPoint\x12\t\n\x01u\x18\x01 \x01(\x01\x12\t\n\x01v\x18\x02 \x01(\x01\"\xc1\x01\n\nCameraInfo\x12\r\n\x05width\x18\x01 \x01(\r\x12\x0e\n\x06height\x18\x02 \x01(\r\x12\x0b\n\x03\x66ps\x18\x03 \x01(\x01\x12\x31\n\x10table_corners_px\x18\x04 \x03(\x0b\x32\x17.neucf.scene.PixelPoint\x12\x10\n\x08\x66ocal_px\x18\x05 \x01(\x01\x12\x13\n\x0bprincipal_u\x18\x06 \x01(\x01\x12\x13\n\x0bprincipal_v\x18\x07 \x01(\x01\x12\x18\n\x10\x63\x61mera_height_cm\x18\x08 \x01(\x01*?\n\nBeaconKind\x12\x1b\n\x17\x42\x45\x41\x43ON_KIND_UNSPECIFIED\x10\x00\x12\n\n\x06TARGET\x10\x01\x12\x08\n\x04STOP\x10\x02*\\\n\rFrameEncoding\x12\x18\n\x14\x45NCODING_UNSPECIFIED\x10\x00\x12\x0b\n\x07RAW_BGR\x10\x01\x12\x08\n\x04JPEG\x10\x02\x12\x07\n\x03PNG\x10\x03\x12\x11\n\rSHARED_MEMORY\x10\x04\x32\xc2\x04\n\x05Scene\x12\x37\n\x08GetState\x12\x12.neucf.scene.Empty\x1a\x17.neucf.scene.SceneState\x12\x43\n\x0bPlaceBeacon\x12\x1f.neucf.scene.PlaceBeaconRequest\x1a\x13.neucf.scene.Beacon\x12\x41\n\nMoveBeacon\x12\x1e.neucf.scene.MoveBeaconRequest\x1a\x13.neucf.scene.Beacon\x12\x39\n\x0cRemoveBeacon\x12\x15.neucf.scene.BeaconId\x1a\x12.neucf.scene.Empty\x12\x36\n\x0c\x43learBeacons\x12\x12.neucf.scene.Empty\x1a\x12.neucf.scene.Empty\x12?\n\x07\x41\x64vance\x12\x1b.neucf.scene.AdvanceRequest\x1a\x17.neucf.scene.SceneState\x12<\n\rGetCameraInfo\x12\x12.neucf.scene.Empty\x1a\x17.neucf.scene.CameraInfo\x12?\n\x08GetFrame\x12\x19.neucf.scene.FrameRequest\x1a\x18.neucf.scene.CameraFrame\x12\x45\n\x0cStreamFrames\x12\x19.neucf.scene.FrameRequest\x1a\x18.neucf.scene.CameraFrame0\x01\x62\x06proto3')
 
 _globals = globals()
 _builder.BuildMessageAndEnumDescriptors(DESCRIPTOR, _globals)
 _builder.BuildTopDescriptorsAndMessages(DESCRIPTOR, 'neucf_scene_pb2', _globals)
 if not _descriptor._USE_C_DESCRIPTORS:
   DESCRIPTOR._loaded_options = None
-  _globals['_BEACONKIND']._serialized_start=1308
-  _globals['_BEACONKIND']._serialized_end=1371
-  _globals['_FRAMEENCODING']._serialized_start=1373
-  _globals['_FRAMEENCODING']._serialized_end=1465
+  _globals['_BEACONKIND']._serialized_start=1435
+  _globals['_BEACONKIND']._serialized_end=1498
+  _globals['_FRAMEENCODING']._serialized_start=1500
+  _globals['_FRAMEENCODING']._serialized_end=1592
   _globals['_EMPTY']._serialized_start=34
   _globals['_EMPTY']._serialized_end=41
   _globals['_BEACON']._serialized_start=43
@@ -46,19 +46,21 @@ if not _descriptor._USE_C_DESCRIPTORS:
   _globals['_MOVEBEACONREQUEST']._serialized_start=257
   _globals['_MOVEBEACONREQUEST']._serialized_end=316
   _globals['_SCENESTATE']._serialized_start=319
-  _globals['_SCENESTATE']._serialized_end=629
-  _globals['_ADVANCEREQUEST']._serialized_start=631
-  _globals['_ADVANCEREQUEST']._serialized_end=734
-  _globals['_SHAREDMEMORYSLOT']._serialized_start=736
-  _globals['_SHAREDMEMORYSLOT']._serialized_end=798
-  _globals['_FRAMEREQUEST']._serialized_start=800
-  _globals['_FRAMEREQUEST']._serialized_end=882
-  _globals['_CAMERAFRAME']._serialized_start=885
-  _globals['_CAMERAFRAME']._serialized_end=1074
-  _globals['_PIXELPOINT']._serialized_start=1076
-  _globals['_PIXELPOINT']._serialized_end=1110
-  _globals['_CAMERAINFO']._serialized_start=1113
-  _globals['_CAMERAINFO']._serialized_end=1306
-  _globals['_SCENE']._serialized_start=1468
-  _globals['_SCENE']._serialized_end=2046
+  _globals['_SCENESTATE']._serialized_end=667
+  _globals['_ADVANCEREPLY']._serialized_start=669
+  _globals['_ADVANCEREPLY']._serialized_end=738
+  _globals['_ADVANCEREQUEST']._serialized_start=740
+  _globals['_ADVANCEREQUEST']._serialized_end=861
+  _globals['_SHAREDMEMORYSLOT']._serialized_start=863
+  _globals['_SHAREDMEMORYSLOT']._serialized_end=925
+  _globals['_FRAMEREQUEST']._serialized_start=927
+  _globals['_FRAMEREQUEST']._serialized_end=1009
+  _globals['_CAMERAFRAME']._serialized_start=1012
+  _globals['_CAMERAFRAME']._serialized_end=1201
+  _globals['_PIXELPOINT']._serialized_start=1203
+  _globals['_PIXELPOINT']._serialized_end=1237
+  _globals['_CAMERAINFO']._serialized_start=1240
+  _globals['_CAMERAINFO']._serialized_end=1433
+  _globals['_SCENE']._serialized_start=1595
+  _globals['_SCENE']._serialized_end=2173
 # @@protoc_insertion_point(module_scope)

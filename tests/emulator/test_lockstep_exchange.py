@@ -117,3 +117,85 @@ def test_shared_memory_from_another_host_is_a_clear_error(emu) -> None:
             src.frame_of(msg)
     finally:
         src.close()
+
+
+def test_the_clock_has_its_own_socket_and_answers_what_grpc_answers(emu, world) -> None:
+    """The advance goes over the clock's own socket (SceneState.clock_port), not gRPC; its answer
+    is the scene state gRPC gives, and a refused advance is a clear error on both."""
+    import grpc
+
+    from neucf_hw.experiments.lockstep import ClockLink
+
+    state = world.scene.GetState(pb.Empty(), timeout=5.0)
+    assert state.clock_port > 0 and world._lockstep._link is not None
+    steps = emu.core.clock.steps
+    world.wait(0.025)
+    assert emu.core.clock.steps == steps + 25 and world.now() == pytest.approx(state.time_s + 0.025)
+    via_grpc = world.scene.GetState(pb.Empty(), timeout=5.0)
+    link = ClockLink("127.0.0.1", state.clock_port)
+    try:
+        via_socket = link.advance(pb.AdvanceRequest(seconds=0.0))
+        assert via_socket.time_s == via_grpc.time_s and via_socket.physics_steps == via_grpc.physics_steps
+        with pytest.raises(RuntimeError, match=r"refused the advance: seconds -1.0 is not in \[0, 3600\]"):
+            link.advance(pb.AdvanceRequest(seconds=-1.0))
+        with pytest.raises(grpc.RpcError):
+            world.scene.Advance(pb.AdvanceRequest(seconds=-1.0), timeout=5.0)
+        assert link.advance(pb.AdvanceRequest(seconds=0.001)).physics_steps == via_grpc.physics_steps + 1
+    finally:
+        link.close()
+
+
+def test_the_clock_socket_answers_garbage_with_an_error_and_keeps_serving(emu) -> None:
+    import socket
+
+    from neucf_hw import clock_wire
+    from neucf_hw.kortex.framing import TcpFrameReader, encode_tcp
+
+    reader = TcpFrameReader()
+
+    def exchange(s, data: bytes) -> pb.AdvanceReply:
+        s.sendall(data)
+        frames: list[bytes] = []
+        while not frames:
+            frames = reader.feed(s.recv(1 << 16))
+        return clock_wire.unpack(clock_wire.REPLY, frames[0], pb.AdvanceReply)
+
+    with socket.create_connection(("127.0.0.1", emu._scene_servicer.clock_port), timeout=5.0) as s:
+        assert "not an AdvanceRequest" in exchange(s, encode_tcp(bytes((clock_wire.REQUEST,)) + b"\xff\xff")).error
+        assert "kind 1, got kind 7" in exchange(s, encode_tcp(b"\x07")).error
+        reply = exchange(s, clock_wire.pack(clock_wire.REQUEST, pb.AdvanceRequest(seconds=0.002)))
+        assert not reply.error and reply.state.time_s == pytest.approx(0.002)
+
+
+def test_a_real_time_emulator_has_no_clock_socket() -> None:
+    with Emulator(loopback_config(lockstep=False)) as e:
+        import grpc
+
+        from neucf_hw.pb import neucf_scene_pb2_grpc as pbg
+
+        with grpc.insecure_channel(f"127.0.0.1:{e.scene_port}") as ch:
+            assert pbg.SceneStub(ch).GetState(pb.Empty(), timeout=5.0).clock_port == 0
+
+
+def test_the_advance_brings_the_feedback_a_udp_request_then_gets(emu, world) -> None:
+    """The driver's next feedback() after a wait is the arm's state at the end of the advance,
+    exactly what BaseCyclic.RefreshFeedback over UDP answers at that instant (but the frame id);
+    a call to the arm in between drops it, and the next sample comes over UDP again."""
+    arm = world.arm
+    udp = arm._udp_router
+    arm.set_velocity(2.0, 1.0)
+    world.wait(0.1)
+    sent = udp.last_tx
+    held = arm.feedback()
+    assert udp.last_tx == sent  # no UDP request: the sample came with the advance
+    asked = arm.feedback()  # once only: this one is a real UDP request at the same instant
+    assert udp.last_tx > sent
+    for field in ("position_cm", "velocity_cm_s", "tool_pose", "tool_twist", "joints_deg", "joint_speeds_deg_s",
+                  "arm_state", "gripper_position"):
+        assert getattr(held, field) == getattr(asked, field), field
+    assert held.speed_cm_s > 1.0
+    world.wait(0.025)
+    arm.set_velocity(0.0, 0.0)  # an RPC to the arm: the held sample is dropped
+    sent = udp.last_tx
+    arm.feedback()
+    assert udp.last_tx > sent
