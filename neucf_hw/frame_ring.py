@@ -23,6 +23,7 @@ import struct
 import tempfile
 import threading
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -73,13 +74,25 @@ class FrameRing:
         data = np.ascontiguousarray(image)
         if data.nbytes != self.nbytes:
             raise ValueError(f"frame of {data.nbytes} bytes does not fit slots of {self.nbytes}")
+
+        def fill(pixels: np.ndarray) -> int:
+            pixels[:] = data.reshape(-1)
+            return index
+
+        path, offset, nbytes, _ = self.write(fill)
+        return path, offset, nbytes
+
+    def write(self, fill: Callable[[np.ndarray], int]) -> tuple[str, int, int, int]:
+        """Let ``fill`` write a frame's pixels straight into the next slot (a flat writable uint8
+        array of ``nbytes``; no copy) and return its index. Returns (path, slot offset, pixel
+        bytes, index) for the answer."""
         with self._lock:
             offset = self._next * self.slot_size
             self._next = (self._next + 1) % self.slots
             HEADER.pack_into(self._map, offset, 0)  # invalid while the pixels are written
-            self._map[offset + HEADER.size: offset + self.slot_size] = data.reshape(-1).data
+            index = fill(np.frombuffer(self._map, np.uint8, self.nbytes, offset + HEADER.size))
             HEADER.pack_into(self._map, offset, index)
-        return str(self.path), offset, self.nbytes
+        return str(self.path), offset, self.nbytes, index
 
     def close(self) -> None:
         try:

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import functools
 import math
+import threading
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -33,6 +34,8 @@ import cv2
 import numpy as np
 from neucf_hw.geometry import BALL_DIAMETER_CM, TABLE_SIZE_CM
 
+
+Box = tuple[int, int, int, int]  # pixels x0, y0, x1, y1 (end exclusive)
 
 #: BGR colours of the two beacon kinds (OpenCV hue ~ 11 for orange, ~ 57 for green).
 BALL_BGR = {"target": (20, 115, 245), "stop": (55, 170, 40)}
@@ -227,6 +230,8 @@ class Renderer:
         self.background = self._background()
         self._balls_key: tuple[Ball, ...] | None = None  # see _with_balls
         self._balls_img, self._balls_centres = self.background, []
+        self._work = self.background.copy()  # see render
+        self._lock = threading.Lock()  # one frame at a time: frames share _work
         self._noise_pos = self._noise_neg = None
         if options.noise_sigma > 0:
             pad = 32
@@ -340,32 +345,47 @@ class Renderer:
         img[y0:y1, x0:x1] = np.clip(sub * (1 - a) + col * a, 0, 255).astype(np.uint8)
         return centre
 
-    def _arm(self, img: np.ndarray, scene: Scene) -> None:
+    def _arm(self, img: np.ndarray, scene: Scene, dirty: list[Box]) -> None:
+        """Draw the arm's silhouette (and the fingers); the box it may touch goes to ``dirty`` first."""
         if scene.end_effector_cm is None:
             return
         pts = _apply_h(self.H, np.array([scene.arm_base_cm, scene.end_effector_cm], float))
         px_per_cm = math.sqrt(abs(np.linalg.det(self.H[:2, :2])))  # rough, for line width only
         width = max(int(round(scene.arm_width_cm * px_per_cm)), 1)
+        fingers = self._finger_polygons(scene) if scene.gripper_gap_cm is not None else []
+        # the thick line reaches width/2 from its axis and the cap 0.6 width from the tool, anti-aliasing
+        # one pixel more: a margin of width + 3 pixels holds all of it
+        dirty.append(self._box(np.vstack([pts, *fingers]), width + 3.0))
         p = _poly(pts, shift=4).reshape(-1, 2)
         col = self.options.arm_bgr
         cv2.line(img, tuple(map(int, p[0])), tuple(map(int, p[1])), col, width, cv2.LINE_AA, shift=4)
         cv2.circle(img, tuple(map(int, p[1])), int(round(0.6 * width * 16)), col, -1, cv2.LINE_AA, shift=4)
-        if scene.gripper_gap_cm is not None:
-            self._fingers(img, scene)
+        for poly in fingers:
+            cv2.fillPoly(img, [_poly(poly)], col, cv2.LINE_AA, shift=8)
 
-    def _fingers(self, img: np.ndarray, scene: Scene) -> None:
-        """Two finger pads (rectangles on the table plane), gap_cm apart along the gripper axis."""
+    def _finger_polygons(self, scene: Scene) -> list[np.ndarray]:
+        """Two finger pads (rectangles on the table plane, as pixel polygons), gap_cm apart along the
+        gripper axis."""
         a = math.radians(scene.gripper_axis_deg)
         axis, across = np.array([math.cos(a), math.sin(a)]), np.array([-math.sin(a), math.cos(a)])
         along_cm, across_cm = scene.finger_pad_cm
         centre = np.asarray(scene.end_effector_cm, float)
+        out = []
         for side in (-1.0, 1.0):
             c = centre + side * (scene.gripper_gap_cm / 2.0 + along_cm / 2.0) * axis
             corners = [c + sx * along_cm / 2.0 * axis + sy * across_cm / 2.0 * across
                        for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
-            cv2.fillPoly(img, [_poly(_apply_h(self.H, np.array(corners)))], self.options.arm_bgr, cv2.LINE_AA, shift=8)
+            out.append(_apply_h(self.H, np.array(corners)))
+        return out
 
-    def _marker(self, img: np.ndarray, marker: Marker) -> np.ndarray:
+    def _box(self, px: np.ndarray, margin: float) -> Box:
+        """The pixel box (x0, y0, x1, y1, clipped to the image) holding the points ``px`` grown by ``margin``."""
+        lo, hi = np.floor(px.min(axis=0) - margin), np.ceil(px.max(axis=0) + margin) + 1
+        w, h = self.camera.width, self.camera.height
+        x0, y0 = int(min(max(lo[0], 0), w)), int(min(max(lo[1], 0), h))
+        return x0, y0, int(min(max(hi[0], x0), w)), int(min(max(hi[1], y0), h))
+
+    def _marker(self, img: np.ndarray, marker: Marker, dirty: list[Box]) -> np.ndarray:
         """Draw the disc (exact anti-aliased coverage of its projected outline); returns the image of its centre."""
         th = np.linspace(0.0, 2.0 * math.pi, 64, endpoint=False)
         r = marker.diameter_cm / 2.0
@@ -376,6 +396,7 @@ class Renderer:
         roi = self._roi(centre, float(np.max(np.linalg.norm(px - centre, axis=1))) + 3)
         if roi is None:
             return centre
+        dirty.append(roi)
         x0, y0, x1, y1 = roi
         cover = _convex_coverage(px - [x0, y0], y1 - y0, x1 - x0)[..., None]
         col = np.array(marker.bgr, np.float32)[None, None, :] * self.gain[y0:y1, x0:x1, None]
@@ -383,31 +404,62 @@ class Renderer:
         img[y0:y1, x0:x1] = np.clip(sub * (1 - cover) + col * cover, 0, 255).astype(np.uint8)
         return centre
 
-    def _with_balls(self, balls: tuple[Ball, ...]) -> tuple[np.ndarray, list[np.ndarray]]:
-        """A copy of the background with the balls and their shadows, and the balls' centre pixels.
-        The balls stay put between scene changes, so the last composite is kept and copied (the
-        same pixels as drawing them again); only the arm and the noise are drawn every frame."""
+    def _with_balls(self, balls: tuple[Ball, ...]) -> list[np.ndarray]:
+        """Make ``_balls_img`` the background with the balls and their shadows (and ``_work`` a copy
+        of it); returns the balls' centre pixels. The balls stay put between scene changes, so the
+        composite is kept (the same pixels as drawing them again); only the arm and the noise are
+        drawn every frame."""
         if self._balls_key != balls:
             img = self.background.copy()
             if self.options.shadows:
                 for b in balls:
                     self._shadow(img, b)
-            self._balls_img, self._balls_centres, self._balls_key = img, [self._ball(img, b) for b in balls], balls
-        return self._balls_img.copy(), [c.copy() for c in self._balls_centres]
+            self._balls_centres = [self._ball(img, b) for b in balls]
+            self._balls_img, self._work, self._balls_key = img, img.copy(), balls
+        return [c.copy() for c in self._balls_centres]
 
-    def render(self, scene: Scene = Scene()) -> Rendered:
+    def _noise_offsets(self) -> tuple[int, int, int, int] | None:
+        """Where this frame's noise is cut from the padded noise images (None: no noise)."""
+        if self._noise_pos is None:
+            return None
+        ox, oy = (int(v) for v in self._rng.integers(0, 32, 2))
+        qx, qy = (int(v) for v in self._rng.integers(0, 32, 2))
+        return ox, oy, qx, qy
+
+    def _finish(self, src: np.ndarray, dst: np.ndarray, offsets: tuple[int, int, int, int] | None) -> None:
+        """``dst`` = ``src`` with this frame's noise (added, then subtracted, saturating)."""
+        if offsets is None:
+            np.copyto(dst, src)
+            return
+        h, w = self.camera.height, self.camera.width
+        ox, oy, qx, qy = offsets
+        cv2.add(src, self._noise_pos[oy:oy + h, ox:ox + w], dst=dst)
+        cv2.subtract(dst, self._noise_neg[qy:qy + h, qx:qx + w], dst=dst)
+
+    def render(self, scene: Scene = Scene(), out: np.ndarray | None = None) -> Rendered:
+        """One frame of ``scene``; its image is written into ``out`` (an HxWx3 uint8 array, e.g. a
+        shared-memory slot) when given, else into a new array.
+
+        The arm and the marker are drawn on ``_work``, a copy of the balls' composite, the noise is
+        added from it into the image, and the boxes they were drawn in are then copied back from
+        the composite: the same pixels as drawing on a fresh copy, without copying the frame."""
         if tuple(map(float, scene.table_size_cm)) != self.table_size_cm:
             raise ValueError(f"scene table {scene.table_size_cm} != renderer table {self.table_size_cm}")
-        img, centres = self._with_balls(tuple(scene.beacons))
-        self._arm(img, scene)
-        marker_px = None if scene.marker is None else self._marker(img, scene.marker)
-        if self._noise_pos is not None:
-            h, w = self.camera.height, self.camera.width
-            ox, oy = (int(v) for v in self._rng.integers(0, 32, 2))
-            qx, qy = (int(v) for v in self._rng.integers(0, 32, 2))
-            cv2.add(img, self._noise_pos[oy:oy + h, ox:ox + w], dst=img)
-            cv2.subtract(img, self._noise_neg[qy:qy + h, qx:qx + w], dst=img)
-        self._frame += 1
+        shape = (self.camera.height, self.camera.width, 3)
+        if out is not None and (out.shape != shape or out.dtype != np.uint8):
+            raise ValueError(f"out must be a {shape} uint8 array, got {out.shape} {out.dtype}")
+        with self._lock:
+            centres = self._with_balls(tuple(scene.beacons))
+            img = np.empty(shape, np.uint8) if out is None else out
+            work, dirty = self._work, []
+            try:
+                self._arm(work, scene, dirty)
+                marker_px = None if scene.marker is None else self._marker(work, scene.marker, dirty)
+                self._finish(work, img, self._noise_offsets())
+            finally:
+                for x0, y0, x1, y1 in dirty:
+                    work[y0:y1, x0:x1] = self._balls_img[y0:y1, x0:x1]
+            self._frame += 1
         return Rendered(
             image=img,
             table_corners_px=self.corners_px.copy(),

@@ -91,15 +91,20 @@ class SceneModel:
             return [SceneBeacon(b.id, b.kind, b.x_cm, b.y_cm) for b in self._beacons.values()]
 
     # ------------------------------------------------------------- camera
-    def render(self) -> np.ndarray:
+    def render(self, out: Optional[np.ndarray] = None) -> np.ndarray:
+        """The camera's frame now, written into ``out`` when given (see ``Renderer.render``)."""
         ee = self._end_effector_cm()
         gap, axis = self._gripper() or (None, 0.0)
         scene = RenderScene(beacons=tuple(Ball(b.kind, b.x_cm, b.y_cm) for b in self.beacons()),
                             table_size_cm=self.table_size_cm, end_effector_cm=ee, arm_base_cm=self.arm_base_cm,
                             marker=self._marker(), gripper_gap_cm=gap, gripper_axis_deg=axis)
-        image = self._renderer.render(scene).image
+        image = self._renderer.render(scene, out).image
         self.frame_index += 1
         return image
+
+    @property
+    def frame_shape(self) -> tuple[int, int, int]:
+        return self.camera.height, self.camera.width, 3
 
     def table_corners_px(self) -> np.ndarray:
         return self._renderer.corners_px.copy()

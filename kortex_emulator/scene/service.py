@@ -8,6 +8,7 @@ from concurrent import futures
 from typing import Callable, Optional
 
 import grpc
+import numpy as np
 from google.protobuf.message import Message
 
 from neucf_hw.frame_ring import FrameRing
@@ -128,13 +129,18 @@ class SceneServicer(pb_grpc.SceneServicer):
     def _frame(self, request) -> pb.CameraFrame:
         encoding = _ENCODING.get(request.encoding, "jpeg")
         t = self.core.arm.time
-        image = self.scene.render()
-        out = pb.CameraFrame(width=image.shape[1], height=image.shape[0], encoding=request.encoding or pb.JPEG,
-                             time_s=t, index=self.scene.frame_index)
-        if encoding == "shm":
-            path, offset, size = self._shared_ring(image.nbytes).put(image, out.index)
-            out.shared_memory.path, out.shared_memory.offset, out.shared_memory.size = path, offset, size
+        h, w, _ = shape = self.scene.frame_shape
+        out = pb.CameraFrame(width=w, height=h, encoding=request.encoding or pb.JPEG, time_s=t)
+        if encoding == "shm":  # rendered straight into the ring's slot
+            def fill(pixels: np.ndarray) -> int:
+                self.scene.render(pixels.reshape(shape))
+                return self.scene.frame_index
+
+            slot = out.shared_memory
+            slot.path, slot.offset, slot.size, out.index = self._shared_ring(h * w * 3).write(fill)
         else:
+            image = self.scene.render()
+            out.index = self.scene.frame_index
             out.data = encode_image(image, encoding, request.jpeg_quality or 90)
         return out
 

@@ -51,3 +51,42 @@ def test_bad_arguments():
         CameraModel(height_cm=-1)
     with pytest.raises(ValueError, match="table"):
         Renderer(CameraModel()).render(Scene(table_size_cm=(40, 40)))
+
+
+def _drawn_on_a_fresh_copy(r: Renderer, scene: Scene) -> np.ndarray:
+    """A frame as drawn without the scratch image: the balls' composite copied, the arm and marker
+    drawn on the copy, then the noise."""
+    r._with_balls(tuple(scene.beacons))
+    img = r._balls_img.copy()
+    r._arm(img, scene, [])
+    if scene.marker is not None:
+        r._marker(img, scene.marker, [])
+    r._finish(img, img, r._noise_offsets())
+    return img
+
+
+def test_frames_drawn_through_the_scratch_image_are_those_drawn_on_a_fresh_copy():
+    """The arm and marker are drawn on a scratch copy of the composite and wiped from it after
+    the frame: every frame (into a given array or a new one) is the one a fresh copy would give,
+    and nothing of the arm stays behind, wherever it is (partly off the image too)."""
+    from kortex_emulator.scene.render import Marker
+
+    cam = CameraModel(width=480, height=270, fx=350.0, fy=350.0, tilt_deg=12, yaw_deg=8)
+    opts = RenderOptions(noise_sigma=3.0, shadows=True, seed=4)
+    ours, reference = Renderer(cam, options=opts), Renderer(cam, options=opts)
+    rng = np.random.default_rng(1)
+    out = np.zeros((270, 480, 3), np.uint8)
+    for i in range(60):
+        balls = (Ball("target", 27.0, 35.0), Ball("stop", 12.0, 8.0)) if i < 30 else (Ball("target", 40.0, 20.0),)
+        scene = Scene(beacons=balls, end_effector_cm=(float(rng.uniform(-40, 90)), float(rng.uniform(-40, 90))),
+                      arm_base_cm=(float(rng.uniform(0, 52)), float(rng.uniform(-30, 0))),
+                      gripper_gap_cm=None if i % 3 == 0 else float(rng.uniform(0, 8)),
+                      gripper_axis_deg=float(rng.uniform(-180, 180)),
+                      marker=Marker(float(rng.uniform(-10, 60)), float(rng.uniform(-10, 55)), 12.0) if i % 4 == 0
+                      else None)
+        image = ours.render(scene, out=out).image if i % 2 else ours.render(scene).image
+        assert (image is out) == bool(i % 2)
+        assert np.array_equal(image, _drawn_on_a_fresh_copy(reference, scene)), i
+        assert np.array_equal(ours._work, ours._balls_img), i
+    with pytest.raises(ValueError, match="out must be"):
+        ours.render(Scene(), out=np.zeros((10, 10, 3), np.uint8))
