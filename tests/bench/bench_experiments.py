@@ -1,9 +1,10 @@
 #!/usr/bin/env python3
 """Time the experiment set through the real sockets on embedded lockstep emulators (what
-`neucf experiments` does): first a profile of one cell's control loop (cProfile of the runner's
-thread; the embedded emulator's threads share the process), then the whole set with --jobs 1 and
-with --jobs 2, in one run, with simulated seconds per wall second for each and whether their
-tables are the same byte for byte.
+`neucf experiments` does): first one cell's control loop timed without a profiler (wall and CPU
+time per control period), then profiled (cProfile of the runner's thread, and of the embedded
+emulator's threads where they serve the lockstep exchange and the Kortex requests: they share the
+process), then the whole set with --jobs 1 and with --jobs 2, in one run, with simulated seconds
+per wall second for each and whether their tables are the same byte for byte.
 
     python tests/bench/bench_experiments.py [--repeats 3] [--scenario a,b] [--jobs 1,2] [--profile-only]
 
@@ -20,14 +21,15 @@ import pstats
 import statistics
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-PHASES = {  # (file, function) in the profile -> what it is in a control period
-    ("lockstep.py", "advance"): "Advance (clock + camera frame when due), one gRPC exchange",
-    ("kortex_arm.py", "feedback"): "feedback, BaseCyclic over UDP",
+PHASES = {  # (file, function) in the runner's profile -> what it is in a control period
+    ("lockstep.py", "advance"): "lockstep exchange (clock, feedback of the new state, camera frame when due)",
+    ("kortex_arm.py", "feedback"): "feedback (the sample the exchange brought)",
     ("kortex_arm.py", "set_velocity"): "twist, Base.SendTwistCommand over TCP",
     ("pipeline.py", "process"): "camera detection + tracking",
     ("sources.py", "read"): "camera frame by its own request (first of a trial, after a scene change)",
@@ -35,25 +37,81 @@ PHASES = {  # (file, function) in the profile -> what it is in a control period
     ("controller.py", "step"): "NeuCF controller step",
     ("cubic.py", "step"): "polynomial controller step",
 }
+EMULATOR_PHASES = {  # the same for the emulator's threads
+    ("clock_socket.py", "answer"): "lockstep exchange served (the clock's socket)",
+    ("clock.py", "advance"): "  physics: 1 ms steps + observers (clock.py)",
+    ("arm.py", "step"): "    of which ArmSim.step (robot/arm.py)",
+    ("cyclic_service.py", "feedback"): "  BaseCyclic feedback of the new state",
+    ("service.py", "_state"): "  scene state",
+    ("service.py", "_frame"): "  camera frame when due, rendered into the shared-memory ring",
+    ("render.py", "render"): "    of which Renderer.render",
+    ("server.py", "_handle"): "Kortex requests (the twist), decode to reply",
+}
 
 
-def _profile_cell(scenario: str, setup: str) -> tuple[pstats.Stats, int, float]:
+class ThreadProfiles:
+    """cProfile of a function wherever it runs: one profile per thread (a profile follows one
+    thread), merged for the report."""
+
+    def __init__(self) -> None:
+        self._profiles: dict[int, cProfile.Profile] = {}
+        self._lock = threading.Lock()
+
+    def wrap(self, fn):
+        def profiled(*args, **kwargs):
+            with self._lock:
+                prof = self._profiles.setdefault(threading.get_ident(), cProfile.Profile())
+            return prof.runcall(fn, *args, **kwargs)
+        return profiled
+
+    def stats(self) -> pstats.Stats | None:
+        profiles = list(self._profiles.values())
+        return pstats.Stats(*profiles) if profiles else None
+
+
+def _run_cell(scenario: str, setup: str, runner_profile: cProfile.Profile | None = None) -> tuple[int, int, float, float]:
+    """One cell (both controllers): (recorded periods, control steps, wall s, process CPU s)."""
+    from neucf_hw.experiments import runner
     from neucf_hw.experiments.embedded import embedded_world
-    from neucf_hw.experiments.runner import ExperimentPlan, run_cell
     from neucf_hw.experiments.scenarios import load_builtin
 
     sc = load_builtin(scenario)
     su = next(s for s in sc.setups if s.name == setup)
-    runs = []
-    with embedded_world() as world:
-        prof = cProfile.Profile()
-        t0 = time.perf_counter()
-        prof.enable()
-        run_cell(world, ExperimentPlan([sc]), sc, su, 1, runs.append)
-        prof.disable()
-        wall = time.perf_counter() - t0
-    steps = sum(len(r.trajectory.t) for r in runs)
-    return pstats.Stats(prof), steps, wall
+    runs, steps = [], [0]
+    step = runner._control_step
+
+    def counted(*args, **kwargs):
+        steps[0] += 1
+        return step(*args, **kwargs)
+
+    runner._control_step = counted
+    try:
+        with embedded_world() as world:
+            t0, c0 = time.perf_counter(), time.process_time()
+            if runner_profile is not None:
+                runner_profile.enable()
+            runner.run_cell(world, runner.ExperimentPlan([sc]), sc, su, 1, runs.append)
+            if runner_profile is not None:
+                runner_profile.disable()
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    finally:
+        runner._control_step = step
+    return sum(len(r.trajectory.t) for r in runs), steps[0], wall, cpu
+
+
+def _profile_cell(scenario: str, setup: str) -> tuple[pstats.Stats, pstats.Stats | None, int, float]:
+    from kortex_emulator.scene import clock_socket
+    from neucf_hw.kortex.server import KortexServer
+
+    emulator = ThreadProfiles()
+    answer, handle = clock_socket.answer, KortexServer._handle
+    clock_socket.answer, KortexServer._handle = emulator.wrap(answer), emulator.wrap(handle)
+    prof = cProfile.Profile()
+    try:
+        periods, _steps, wall, _cpu = _run_cell(scenario, setup, prof)
+    finally:
+        clock_socket.answer, KortexServer._handle = answer, handle
+    return pstats.Stats(prof), emulator.stats(), periods, wall
 
 
 def _by_name(stats: pstats.Stats) -> dict[tuple[str, str], tuple[int, float]]:
@@ -65,22 +123,43 @@ def _by_name(stats: pstats.Stats) -> dict[tuple[str, str], tuple[int, float]]:
     return out
 
 
-def profile(scenario: str = "switch_1", setup: str = "A") -> None:
-    stats, steps, wall = _profile_cell(scenario, setup)
-    print(f"== profile: {scenario}/{setup} r1, both controllers: {steps} control periods in {wall:.2f} s wall "
-          f"({1000 * wall / max(steps, 1):.2f} ms per period, profiler on)")
+def _phases(stats: pstats.Stats, phases: dict, periods: int) -> None:
     by_name = _by_name(stats)
-    for key, what in PHASES.items():
+    for key, what in phases.items():
         calls, cum = by_name.get(key, (0, 0.0))
-        print(f"  {1000 * cum / max(steps, 1):6.3f} ms/period  {calls:6d} calls  {what}")
+        print(f"  {1000 * cum / max(periods, 1):6.3f} ms/period  {calls:6d} calls  {what}")
+
+
+def _top(stats: pstats.Stats, n: int = 18) -> None:
     buf = io.StringIO()
     stats.stream = buf  # type: ignore[attr-defined]
-    stats.sort_stats("tottime").print_stats(18)
-    print("  top of the profile (own time):")
+    stats.sort_stats("tottime").print_stats(n)
     lines = buf.getvalue().splitlines()
     start = next((i for i, line in enumerate(lines) if line.strip().startswith("ncalls")), 0)
-    for line in lines[start:start + 19]:
+    for line in lines[start:start + n + 1]:
         print("   ", line[:150])
+
+
+def profile(scenario: str = "switch_1", setup: str = "A") -> None:
+    load = os.getloadavg()[0]
+    periods, steps, wall, cpu = _run_cell(scenario, setup)
+    print(f"== {scenario}/{setup} r1, both controllers, no profiler: {periods} recorded control periods "
+          f"({steps} control steps with the unrecorded pace-setting reach) in {wall:.2f} s wall: "
+          f"{1000 * wall / periods:.2f} ms per period wall, {1000 * cpu / periods:.2f} ms CPU (the whole "
+          f"process: runner and emulator); load average {load:.1f} -> {os.getloadavg()[0]:.1f}")
+    stats, emulator, periods, wall = _profile_cell(scenario, setup)
+    print(f"== profile of the same cell: {periods} periods in {wall:.2f} s wall "
+          f"({1000 * wall / max(periods, 1):.2f} ms per period, profilers on)")
+    print("  the runner's thread:")
+    _phases(stats, PHASES, periods)
+    if emulator is not None:
+        print("  the embedded emulator's threads (their own time, beside the runner's waits for them):")
+        _phases(emulator, EMULATOR_PHASES, periods)
+    print("  top of the runner's profile (own time):")
+    _top(stats)
+    if emulator is not None:
+        print("  top of the emulator's profile (own time):")
+        _top(emulator, 12)
 
 
 def run_set(scenario: str, repeats: int, jobs: int, out: Path) -> tuple[float, list[dict]]:
