@@ -44,7 +44,7 @@ class ClockLink:
         self._reader = TcpFrameReader()
         self.where = f"{host}:{port}"
 
-    def advance(self, request: pb.AdvanceRequest) -> pb.SceneState:
+    def exchange(self, request: pb.AdvanceRequest) -> pb.SceneState:
         self._sock.sendall(clock_wire.pack(clock_wire.REQUEST, request))
         frames: list[bytes] = []
         while not frames:
@@ -81,7 +81,7 @@ class LockstepExchange:
             request.frame.CopyFrom(w.source.request)
             request.frame_not_before_s = w._last_frame_t + 1.0 / w.camera_fps - 1e-9
         if self._link is not None:
-            state = self._link.advance(request)
+            state = self._link.exchange(request)
         else:
             state = w.scene.Advance(request, timeout=ADVANCE_TIMEOUT_S)
         self._frame = w.source.frame_of(state.frame) if state.HasField("frame") else None

@@ -38,8 +38,10 @@ log = logging.getLogger(__name__)
 MAX_RERUNS = 2  # a cell whose worker died this many times fails the set
 POLL_S = 0.2
 STOP_GRACE_S = 10.0
-# one BLAS thread per worker: N workers share the cores, and results must not depend on N
-SINGLE_THREAD_ENV = {name: "1" for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+# one BLAS and one OpenCV thread per worker: N workers share the cores, and results must not depend
+# on N (OpenCV's pool costs a worker more CPU than it saves on the camera's small images)
+SINGLE_THREAD_ENV = {name: "1" for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS",
+                                            "OPENCV_FOR_THREADS_NUM")}
 
 
 def default_jobs() -> int:
@@ -127,7 +129,7 @@ def _worker_main(worker_id: int, inbox, outbox, log_level: int) -> None:
 
 @contextlib.contextmanager
 def _spawning() -> Iterator[None]:
-    """While workers start: one BLAS thread each, and SIGINT ignored from birth (a Ctrl-C during
+    """While workers start: one BLAS and OpenCV thread each, and SIGINT ignored from birth (a Ctrl-C during
     their start-up must not print their tracebacks; the parent stops them)."""
     saved_env = {k: os.environ.get(k) for k in SINGLE_THREAD_ENV}
     os.environ.update(SINGLE_THREAD_ENV)

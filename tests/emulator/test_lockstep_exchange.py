@@ -134,13 +134,13 @@ def test_the_clock_has_its_own_socket_and_answers_what_grpc_answers(emu, world) 
     via_grpc = world.scene.GetState(pb.Empty(), timeout=5.0)
     link = ClockLink("127.0.0.1", state.clock_port)
     try:
-        via_socket = link.advance(pb.AdvanceRequest(seconds=0.0))
+        via_socket = link.exchange(pb.AdvanceRequest(seconds=0.0))
         assert via_socket.time_s == via_grpc.time_s and via_socket.physics_steps == via_grpc.physics_steps
         with pytest.raises(RuntimeError, match=r"refused the advance: seconds -1.0 is not in \[0, 3600\]"):
-            link.advance(pb.AdvanceRequest(seconds=-1.0))
+            link.exchange(pb.AdvanceRequest(seconds=-1.0))
         with pytest.raises(grpc.RpcError):
             world.scene.Advance(pb.AdvanceRequest(seconds=-1.0), timeout=5.0)
-        assert link.advance(pb.AdvanceRequest(seconds=0.001)).physics_steps == via_grpc.physics_steps + 1
+        assert link.exchange(pb.AdvanceRequest(seconds=0.001)).physics_steps == via_grpc.physics_steps + 1
     finally:
         link.close()
 
