@@ -141,6 +141,9 @@ def _top(stats: pstats.Stats, n: int = 18) -> None:
 
 
 def profile(scenario: str = "switch_1", setup: str = "A") -> None:
+    import cv2
+
+    cv2.setNumThreads(1)  # one OpenCV thread, as in the experiment workers (parallel.SINGLE_THREAD_ENV)
     load = os.getloadavg()[0]
     periods, steps, wall, cpu = _run_cell(scenario, setup)
     print(f"== {scenario}/{setup} r1, both controllers, no profiler: {periods} recorded control periods "
