@@ -104,14 +104,14 @@ class SceneServicer(pb_grpc.SceneServicer):
                                  "Advance needs an emulator started with --lockstep (it runs in real time)")
         if not (math.isfinite(request.seconds) and 0 <= request.seconds <= 3600):
             raise AdvanceRefused(grpc.StatusCode.INVALID_ARGUMENT, f"seconds {request.seconds} is not in [0, 3600]")
+        if request.feedback and self._feedback is None:
+            raise AdvanceRefused(grpc.StatusCode.UNIMPLEMENTED, "this scene service has no cyclic feedback")
         published = self.core.notifier.published
         self.core.clock.advance(request.seconds)
         if self.core.notifier.published != published:  # on the wire before the answer (see the proto)
             self.core.notifier.flush()
         state = self._state()
         if request.feedback:
-            if self._feedback is None:
-                raise AdvanceRefused(grpc.StatusCode.UNIMPLEMENTED, "this scene service has no cyclic feedback")
             state.feedback = self._feedback().SerializeToString()
         if request.HasField("frame") and state.time_s >= request.frame_not_before_s:
             state.frame.CopyFrom(self._frame(request.frame))
