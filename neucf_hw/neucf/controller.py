@@ -40,6 +40,7 @@ from .policy import (
 )
 from .recorder import TrialRecorder
 from .states import ControlOutput, EndEffectorState, Phase
+from .trial_state import SceneMemory, Selection, StepClock
 
 log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
@@ -71,27 +72,18 @@ class NeuCFController:
 
     def reset(self) -> None:
         """Back to the initial state; the same seed replays the same noise."""
+        p = self.params
         self.rng = np.random.default_rng(self.seed)
-        self.fields = NeuCFFields(self.params, self.rng)
+        self.fields = NeuCFFields(p, self.rng)
         self.x = np.zeros(10)
         self._motor = MotorState()
-        self._t_last: float | None = None
-        self._t_next = 0.0
-        self._target_id: int | None = None
-        self._target_cm: tuple[float, float] | None = None
-        self._nu = np.zeros(self._size)
-        self._reached_scene: dict[int, tuple[float, float]] | None = None
-        self._excluded_id: int | None = None
-        self._capture_id: int | None = None
-        self._last_velocity = (0.0, 0.0)
-        self._scene: dict[int, tuple[float, float]] = {}
-        self._stop_seen = False
-        self._onset_marked = False
-        self._known_at_onset: list[tuple[float, float]] | None = None  # target places known when moving began
-        self._switch_pause_until = -math.inf
-        self._frozen = False  # a stop's pause holds the plan (stop_rule "freeze")
-        p = self.params
+        self._clock = StepClock()
+        self._sel = Selection()
+        self._memory = SceneMemory()
         self._clocks = PlanClocks(p.plant.horizon, p.stop_horizon, p.plant_fraction, p.release_cm)
+        self._nu = np.zeros(self._size)
+        self._last_velocity = (0.0, 0.0)
+        self._frozen = False  # a stop's pause holds the plan (stop_rule "freeze")
         self.history.clear()
 
     def set_expected_outcome(self, beacon_id: int, value: float) -> None:
@@ -102,23 +94,23 @@ class NeuCFController:
 
     def step(self, beacons: Sequence[BeaconState], ee: EndEffectorState, t: float) -> ControlOutput:
         p = self.params
-        if self._t_last is not None and t < self._t_last:
-            raise ValueError(f"time went backwards: t={t} < previous {self._t_last}")
+        if self._clock.t_last is not None and t < self._clock.t_last:
+            raise ValueError(f"time went backwards: t={t} < previous {self._clock.t_last}")
         pos = np.asarray(ee.position_cm, dtype=float)
         vel = np.asarray(ee.velocity_cm_s, dtype=float) * p.plant_time_scale  # model units
-        if self._t_last is None:
+        if self._clock.t_last is None:
             self.x[:] = 0.0
             self.x[VEL] = vel
-            self._t_next = t
+            self._clock.t_next = t
             self.x[POS] = pos
         self._sync_position(pos)
-        ref, self._t_last = self.x[POS].copy(), t
+        ref, self._clock.t_last = self.x[POS].copy(), t
 
         targets = [b for b in beacons if b.kind is BeaconKind.TARGET and b.present]
         stop_present = any(b.kind is BeaconKind.STOP and b.present for b in beacons)
         self._mark_events(targets, stop_present, t)
         self._note_unknown_targets(targets, t)
-        pausing = stop_present or t < self._switch_pause_until
+        pausing = stop_present or t < self._memory.switch_pause_until
 
         n = self._due_steps(t)
         if n:
@@ -136,13 +128,13 @@ class NeuCFController:
             phase=self.phase,
             activity=self.fields.reach.output.copy(),
             desirability=self._nu.copy(),
-            target_id=self._target_id,
-            target_cm=self._target_cm,
+            target_id=self._sel.target_id,
+            target_cm=self._sel.target_cm,
         )
         if p.record:
-            if self._motor.moving and not self._onset_marked:
+            if self._motor.moving and not self._memory.onset_marked:
                 self.history.mark(t, "movement_onset")
-                self._onset_marked = True
+                self._memory.onset_marked = True
             self.history.add(t, out, (float(pos[0]), float(pos[1])), self.fields.pause_level)
         return out
 
@@ -167,12 +159,12 @@ class NeuCFController:
         """Field steps the clock owes at time t; a gap longer than max_substeps is skipped, not replayed."""
         p = self.params
         n = 0
-        while self._t_next <= t + 1e-9:
+        while self._clock.t_next <= t + 1e-9:
             n += 1
-            self._t_next += p.step_s
-            if n >= p.max_substeps and self._t_next <= t:
-                log.warning("NeuCF step gap of %.3f s: skipping ahead", t - self._t_next)
-                self._t_next = t + p.step_s
+            self._clock.t_next += p.step_s
+            if n >= p.max_substeps and self._clock.t_next <= t:
+                log.warning("NeuCF step gap of %.3f s: skipping ahead", t - self._clock.t_next)
+                self._clock.t_next = t + p.step_s
         return n
 
     def _command(self, v_plan: Array, pos: Array, n: int) -> Array:
@@ -201,8 +193,8 @@ class NeuCFController:
         if self.phase is not Phase.MOVING:
             return v
         toward = None
-        if self._target_cm is not None:
-            goal = np.asarray(self._target_cm, dtype=float)
+        if self._sel.target_cm is not None:
+            goal = np.asarray(self._sel.target_cm, dtype=float)
             v = braking_envelope(v, pos, goal, g.brake_accel_cm_s2, g.lag_s)
             d = float(np.hypot(*(goal - pos)))
             if g.steer_first and d > 1e-6:
@@ -211,7 +203,7 @@ class NeuCFController:
 
     def _guard(self, v: Array, pos: Array, period_s: float) -> Array:
         """The guarded command (guard.py); where it differs, the internal plant continues from it."""
-        target = None if self._target_cm is None else np.asarray(self._target_cm, dtype=float)
+        target = None if self._sel.target_cm is None else np.asarray(self._sel.target_cm, dtype=float)
         rate = self.params.hold_ramp_cm_s2
         ramp = rate * period_s if rate > 0 else math.inf
         g = guard_command(self.phase, v, np.asarray(self._last_velocity), pos, target,
@@ -231,28 +223,28 @@ class NeuCFController:
         """The model's switching (params.switch_rule "model"): once the movement has begun, a target
         at a place not known at its onset engages the independent pause for switch_pause_s."""
         p = self.params
-        if self._known_at_onset is None:
+        if self._memory.known_at_onset is None:
             if self._motor.moving:
-                self._known_at_onset = [b.table_cm for b in targets]
+                self._memory.known_at_onset = [b.table_cm for b in targets]
             return
         for b in targets:
-            if all(math.dist(b.table_cm, k) > p.release_cm for k in self._known_at_onset):
-                self._known_at_onset.append(b.table_cm)
+            if all(math.dist(b.table_cm, k) > p.release_cm for k in self._memory.known_at_onset):
+                self._memory.known_at_onset.append(b.table_cm)
                 if p.switch_rule == "model" and p.switch_pause_s > 0:
-                    self._switch_pause_until = t + p.switch_pause_s
+                    self._memory.switch_pause_until = t + p.switch_pause_s
                     log.info("new target %d at an unknown place after movement onset: pause %.2f s",
                              b.id, p.switch_pause_s)
 
     def _mark_events(self, targets: list[BeaconState], stop_present: bool, t: float) -> None:
         scene = {b.id: b.table_cm for b in targets}
-        if scene and not self._scene and not self.history.event_times("target_onset"):
+        if scene and not self._memory.scene and not self.history.event_times("target_onset"):
             self.history.mark(t, "target_onset")
-        elif self.history.event_times("target_onset") and self._scene_changed(self._scene, scene):
+        elif self.history.event_times("target_onset") and self._scene_changed(self._memory.scene, scene):
             self.history.mark(t, "switch_cue")
-        if stop_present and not self._stop_seen:
+        if stop_present and not self._memory.stop_seen:
             self.history.mark(t, "stop_cue")
-        self._stop_seen = stop_present
-        self._scene = scene
+        self._memory.stop_seen = stop_present
+        self._memory.scene = scene
 
     def _scene_changed(self, old: dict[int, tuple[float, float]], new: dict[int, tuple[float, float]]) -> bool:
         if set(old) != set(new):
@@ -263,11 +255,11 @@ class NeuCFController:
     def _cues(self, targets: list[BeaconState], pos: Array) -> tuple[list[TargetCue], list[BeaconState], Array]:
         """Targets as field cues (direction in neuron units, value) and their distances."""
         p = self.params
-        if self._excluded_id is not None:
-            ex = [b for b in targets if b.id == self._excluded_id]
+        if self._sel.excluded_id is not None:
+            ex = [b for b in targets if b.id == self._sel.excluded_id]
             if not ex or math.dist(ex[0].table_cm, pos) > p.release_cm:
-                self._excluded_id = None
-        used = [b for b in targets if b.id != self._excluded_id]
+                self._sel.excluded_id = None
+        used = [b for b in targets if b.id != self._sel.excluded_id]
         cues, dists = [], []
         for b in used:
             dx, dy = b.table_cm[0] - pos[0], b.table_cm[1] - pos[1]
@@ -291,9 +283,9 @@ class NeuCFController:
         self.fields.step(cues, pausing, costs)
         f = self.fields.reach.output
         pause_on = self.fields.pause_level > p.pause_threshold
-        captured = self._capture_id is not None and any(b.id == self._capture_id for b in used)
+        captured = self._sel.capture_id is not None and any(b.id == self._sel.capture_id for b in used)
         if not captured or pause_on:
-            self._capture_id = None
+            self._sel.capture_id = None
         zeros = np.zeros(self._size)
         nu_init = relative_desirability(f, p.active_threshold) if cues else zeros
         nu_cont = relative_desirability(f, p.continuation_threshold) if cues else zeros
@@ -306,7 +298,7 @@ class NeuCFController:
         if reach:
             reach = self._select_target(used, dists, cues, nu, speed, targets, captured)
         elif self.phase is not Phase.REACHED:
-            self._target_id, self._target_cm = None, None
+            self._sel.target_id, self._sel.target_cm = None, None
         self._nu = nu if reach else zeros
         if p.horizon_rule == "plan":  # onset, or the target selected this step, may start a new plan
             gains = self._reach_plan(self._motor.moving)
@@ -335,9 +327,9 @@ class NeuCFController:
         """The targets the fields are given: none while a reached target's scene stands still; on
         a change of that scene, the others (the target in hand is excluded until it moves away)."""
         if self.phase is Phase.REACHED:
-            if not self._scene_changed(self._reached_scene or {}, {b.id: b.table_cm for b in targets}):
+            if not self._scene_changed(self._sel.reached_scene or {}, {b.id: b.table_cm for b in targets}):
                 return [], [], np.zeros(0)
-            self._excluded_id = self._target_id
+            self._sel.excluded_id = self._sel.target_id
             self._motor = replace(self._motor, phase=Phase.DECIDING)
         return self._cues(targets, pos)
 
@@ -354,24 +346,24 @@ class NeuCFController:
         p = self.params
         ids = [b.id for b in used]
         if captured:
-            k = ids.index(self._capture_id)
-        elif self._target_id in ids and dists[ids.index(self._target_id)] < p.capture_radius_cm:
+            k = ids.index(self._sel.capture_id)
+        elif self._sel.target_id in ids and dists[ids.index(self._sel.target_id)] < p.capture_radius_cm:
             # the target being reached entered the capture zone: keep it, even if the field's
             # bump, lagging the fast-turning direction to a near target, points elsewhere
-            k = ids.index(self._target_id)
+            k = ids.index(self._sel.target_id)
         else:
             phi_bar = math.atan2(float(nu @ np.sin(self._phis)), float(nu @ np.cos(self._phis)))
             centre = math.degrees(phi_bar) / self._deg_per_neuron
             k = int(np.argmin([abs(c.neuron - centre) for c in cues]))
         if not captured and dists[k] < p.capture_radius_cm:
-            self._capture_id = used[k].id
-        self._target_id, self._target_cm = used[k].id, used[k].table_cm
+            self._sel.capture_id = used[k].id
+        self._sel.target_id, self._sel.target_cm = used[k].id, used[k].table_cm
         if not reached(float(dists[k]), speed, p.reach_tolerance_cm, p.reach_speed_cm_s):
             return True
         self._motor = MotorState(Phase.REACHED, False, self._motor.gap_steps)
         self._come_to_rest()
-        self._reached_scene = {b.id: b.table_cm for b in targets}
-        self._capture_id = None
+        self._sel.reached_scene = {b.id: b.table_cm for b in targets}
+        self._sel.capture_id = None
         return False
 
     def _reach_plan(self, moving: bool) -> ControllerGains:
@@ -379,16 +371,16 @@ class NeuCFController:
         time to go; our receding horizon always at the start of a new plan."""
         if self.params.horizon_rule != "plan":
             return self.reach_gains
-        return gains_at(self.reach_gains, self._clocks.reach_to_go(moving, self._target_id, self._target_cm))
+        return gains_at(self.reach_gains, self._clocks.reach_to_go(moving, self._sel.target_id, self._sel.target_cm))
 
     def _control_law(self, reach: bool, goals: Array | None, nu: Array, gains: ControllerGains) -> Array:
         """The plant's control: the target's own controller in the capture zone (the direction code
         is singular as r -> 0), the blend of the active neurons' policies while reaching, else the
         braking controller."""
         brake_to_go = self._clocks.brake_to_go(not reach)  # the braking plan begins when reaching ends
-        if reach and self._capture_id is not None:
+        if reach and self._sel.capture_id is not None:
             xs = self.x.copy()
-            xs[GOAL] = self._target_cm
+            xs[GOAL] = self._sel.target_cm
             return -gains.L0 @ xs
         if reach:
             return blended_command(gains, self.x, goals, nu)

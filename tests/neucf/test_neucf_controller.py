@@ -254,5 +254,5 @@ def test_model_switch_to_a_known_target_is_a_competition_without_pause() -> None
     probe = run(lambda t: [target(1, 14.0, 34.0), target(2, 40.0, 38.0)], duration=3.0, arm="track")
     chosen[0] = probe.target_id[-1]
     tr = run(scene, duration=24.0, arm="track")
-    assert tr.ctrl._switch_pause_until == -math.inf  # the independent pause never engaged
+    assert tr.ctrl._memory.switch_pause_until == -math.inf  # the independent pause never engaged
     assert tr.phase[-1] is Phase.REACHED and tr.target_id[-1] != chosen[0]
