@@ -300,8 +300,7 @@ class NeuCFController:
         elif self.phase is not Phase.REACHED:
             self._sel.target_id, self._sel.target_cm = None, None
         self._nu = nu if reach else zeros
-        if p.horizon_rule == "plan":  # onset, or the target selected this step, may start a new plan
-            gains = self._reach_plan(self._motor.moving)
+        gains = self._reach_plan(self._motor.moving)  # onset, or the target selected now, may start a plan
         self._frozen = pause_on and self._freezes(stop_present)
         if self._frozen:
             self._come_to_rest()  # the reference code's gate: the plan does not advance while suppressed

@@ -6,6 +6,7 @@ from typing import Mapping
 
 from .fields import FieldParams
 from .governor import GovernorParams
+from .horizon import HORIZON_RULES
 from .plant import PlantParams
 from ..geometry import SPEED_LIMIT_CM_S
 
@@ -147,8 +148,8 @@ class NeuCFParams:
             raise ValueError(f"NeuCFParams.position_sync must be in (0, 1], got {self.position_sync}")
         if self.switch_rule not in ("model", "continuation"):
             raise ValueError(f"NeuCFParams.switch_rule must be 'model' or 'continuation', got {self.switch_rule!r}")
-        if self.horizon_rule not in ("plan", "receding"):
-            raise ValueError(f"NeuCFParams.horizon_rule must be 'plan' or 'receding', got {self.horizon_rule!r}")
+        if self.horizon_rule not in HORIZON_RULES:
+            raise ValueError(f"NeuCFParams.horizon_rule must be one of {HORIZON_RULES}, got {self.horizon_rule!r}")
         if self.stop_rule not in ("brake", "freeze"):
             raise ValueError(f"NeuCFParams.stop_rule must be 'brake' or 'freeze', got {self.stop_rule!r}")
         if self.switch_pause_s < 0:

@@ -69,15 +69,6 @@ def neuron_directions(size: int) -> Array:
     return np.linspace(0.0, np.pi, size)
 
 
-def neuron_targets(centres: Array, size: int) -> tuple[Array, Array]:
-    """For each neuron: the index of the target nearest to it on the field ring, and its signed
-    ring offset from that target's encoded direction (neuron units)."""
-    off = np.arange(size)[:, None] - centres[None, :]
-    off = (off + size / 2.0) % size - size / 2.0  # signed ring offset, neuron units
-    k = np.argmin(np.abs(off), axis=1)
-    return k, off[np.arange(size), k]
-
-
 def neuron_goals(position: Array, targets: Array, centres: Array, size: int, rad_per_neuron: float) -> Array:
     """(size, 2) goals: neuron j aims at the target k nearest to it on the field ring, rotated about
     the hand by the ring offset (j - c_k) (c_k = the target's encoded direction, neuron units).
@@ -87,8 +78,10 @@ def neuron_goals(position: Array, targets: Array, centres: Array, size: int, rad
     the bump centre's goal is still the target itself, and since the ring joins 0 and 180 deg the
     goals stay continuous when such a target's encoding jumps from one edge to the other.
     """
-    k, off = neuron_targets(centres, size)
-    ang = off * rad_per_neuron
+    off = np.arange(size)[:, None] - centres[None, :]
+    off = (off + size / 2.0) % size - size / 2.0  # signed ring offset, neuron units
+    k = np.argmin(np.abs(off), axis=1)
+    ang = off[np.arange(size), k] * rad_per_neuron
     rel = targets[k] - position[None, :]
     c, s = np.cos(ang), np.sin(ang)
     return position[None, :] + np.stack([c * rel[:, 0] - s * rel[:, 1], s * rel[:, 0] + c * rel[:, 1]], axis=1)
