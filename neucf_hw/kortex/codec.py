@@ -23,16 +23,14 @@ class Message:
 
     def parse(self, cls: type[PbMessage]) -> PbMessage:
         """Decode the payload as ``cls``; a bad payload raises PAYLOAD_DECODING_ERR."""
-        msg = cls()
         try:
-            msg.ParseFromString(self.payload)
+            return cls.FromString(self.payload)
         except DecodeError as exc:
             raise KortexServerError(
                 f"payload is not a valid {cls.DESCRIPTOR.full_name}: {exc}",
                 Errors_pb2.ERROR_PROTOCOL_SERVER,
                 Errors_pb2.PAYLOAD_DECODING_ERR,
             ) from None
-        return msg
 
 
 def encode(header: HeaderFields, payload: bytes | PbMessage = b"") -> bytes:
@@ -89,6 +87,12 @@ def _varint(n: int) -> bytes:
 
 def decode(data: bytes | memoryview) -> Message:
     """Parse one Frame; raises FrameError naming what is wrong."""
+    if type(data) is bytes:
+        words = _canonical_words(data)
+        if words is not None:  # the usual shape, read without protobuf
+            msg = _new(Message)
+            msg.__dict__.update(header=HeaderFields.from_words(*words[:4]), payload=data[words[4]:])
+            return msg
     frame = _parse_frame(data)
     if not frame.HasField("header"):
         raise FrameError("frame has no header")
@@ -105,6 +109,33 @@ def decode(data: bytes | memoryview) -> Message:
 
 
 _new = object.__new__
+_CANONICAL_HEAD = struct.Struct("<3sIBIBIBI")  # the head frame_bytes writes for four non-zero words
+_CANONICAL_EMPTY = struct.Struct("<3sIBIBI")  # a frame with no payload: three non-zero words
+_EMPTY_HEAD = b"\x0a\x0f\x0d"
+
+
+def _canonical_words(data: bytes) -> tuple[int, int, int, int, int] | None:
+    """The four words and the payload's offset when ``data`` is laid out exactly as
+    ``frame_bytes`` (and protobuf) write a frame whose three first words are not zero, with no
+    payload or one below 16 KiB: every frame our peers send, nearly. None for any other layout,
+    which protobuf then parses."""
+    if len(data) == 17 and data.startswith(_EMPTY_HEAD):
+        _, frame_info, t2, message_info, t3, service_info = _CANONICAL_EMPTY.unpack(data)
+        return (frame_info, message_info, service_info, 0, 17) if t2 == 0x15 and t3 == 0x1D else None
+    if len(data) < 24 or not data.startswith(b"\x0a\x14\x0d"):
+        return None
+    _, frame_info, t2, message_info, t3, service_info, t4, payload_info = _CANONICAL_HEAD.unpack_from(data)
+    if t2 != 0x15 or t3 != 0x1D or t4 != 0x25 or data[22] != _PAYLOAD_TAG:
+        return None
+    n = data[23]
+    start = 24
+    if n >= 0x80:
+        if len(data) < 25 or data[24] >= 0x80:
+            return None
+        n, start = (n & 0x7F) | data[24] << 7, 25
+    if n == 0 or start + n != len(data) or payload_info & 0xFFFFFF != n:
+        return None  # (protobuf leaves an empty payload out; a wrong length is the general path's error)
+    return frame_info, message_info, service_info, payload_info, start
 
 
 def _parse_frame(data: bytes | memoryview) -> PbMessage:

@@ -21,7 +21,7 @@ def encode_tcp(frame: bytes) -> bytes:
     """Prefix one serialized Frame for the TCP stream (send the result in one write)."""
     if len(frame) > MAX_FRAME_LENGTH:
         raise ValueError(f"frame of {len(frame)} bytes exceeds the {MAX_FRAME_LENGTH}-byte limit")
-    return MAGIC + _LENGTH.pack(len(frame)) + frame
+    return b"".join((MAGIC, _LENGTH.pack(len(frame)), frame))  # one copy of the frame, not two
 
 
 def check_udp(frame: bytes) -> bytes:

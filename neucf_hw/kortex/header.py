@@ -109,6 +109,11 @@ class HeaderFields:
             words = (frame_info, message_info, service_info, payload_info)
             for name, word in zip(("frame_info", "message_info", "service_info", "payload_info"), words):
                 _check(name, word, 32)
+        return cls.from_words(frame_info, message_info, service_info, payload_info)
+
+    @classmethod
+    def from_words(cls, frame_info: int, message_info: int, service_info: int, payload_info: int) -> "HeaderFields":
+        """``decode`` for four words already known to be 32-bit unsigned ints (read by struct)."""
         # Every frame on the wire passes here: fill the frozen instance's fields in one step
         # instead of the dataclass __init__'s twelve guarded assignments (2x faster).
         h = _new(cls)

@@ -101,31 +101,35 @@ class Router:
             lead = not self._leader
             self._leader = True
         try:
-            try:
-                self.transport.send(codec.request(uid, session_id, message_id, b"" if request is None else request,
-                                                  device_id))
-            except BaseException:
-                if lead:
-                    self._release_lead()
-                if self.transport.closed:
-                    self._on_close(self.transport.lost)
-                raise
-            self.last_tx = time.monotonic()
-            if not self._await(pending, time.monotonic() + timeout, lead):
+            self._send(codec.request(uid, session_id, message_id, b"" if request is None else request, device_id),
+                       lead)
+            if not self._await(pending, self.last_tx + timeout, lead):
                 raise KortexTimeoutError(f"no response to {describe_uid(uid)} within {timeout:.3g} s from {self.name}")
         finally:
             with self._lock:
                 self._callers -= 1
-                self._last_active = time.monotonic()
+                self._last_active = self.last_rx
                 if self._pending.get(message_id) is pending:
                     del self._pending[message_id]
         if pending.error is not None:
             raise pending.error
         msg = pending.message
-        codec.raise_for_error(msg)
+        if msg.header.error_code:
+            codec.raise_for_error(msg)
         if response_type is None:
             return msg.payload
         return msg.parse(response_type)
+
+    def _send(self, frame: bytes, lead: bool) -> None:
+        self.last_tx = time.monotonic()
+        try:
+            self.transport.send(frame)
+        except BaseException:
+            if lead:
+                self._release_lead()
+            if self.transport.closed:
+                self._on_close(self.transport.lost)
+            raise
 
     def send_only(self, uid: int, request: PbMessage | bytes | None = None, device_id: int = 0) -> None:
         """Send a request without waiting; its response (if any) is dropped quietly."""

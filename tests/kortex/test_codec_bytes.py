@@ -11,6 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from neucf_hw.kortex import codec
+from neucf_hw.kortex.errors import FrameError
 from neucf_hw.kortex.framing import TcpFrameReader, encode_tcp
 from neucf_hw.kortex.header import FrameType, HeaderFields
 from neucf_hw.pb import Frame_pb2
@@ -91,3 +92,42 @@ def test_reader_fast_path_equals_byte_by_byte(payloads, cuts):
     assert got == one_by_one == frames
     assert all(type(f) is bytes for f in got)
     assert fast.pending == 0 and not fast.problems
+
+
+@PROPS
+@given(st.tuples(WORDS, WORDS, WORDS, WORDS), PAYLOADS)
+def test_decode_fast_path_equals_protobuf_parse(words, payload):
+    """Every frame our peers' encoder writes decodes as protobuf reads it, whichever path takes it."""
+    data = protobuf_frame(words, payload)
+    parsed = Frame_pb2.Frame.FromString(data)
+    h = parsed.header
+    expected = HeaderFields.decode(h.frame_info, h.message_info, h.service_info, h.payload_info)
+    if expected.payload_length != len(payload):
+        try:
+            codec.decode(data)
+        except FrameError:
+            return
+        raise AssertionError("a frame whose header disagrees with its payload length was accepted")
+    msg = codec.decode(data)
+    assert msg.header == expected and msg.payload == payload
+
+
+@PROPS
+@given(st.binary(min_size=1, max_size=60), st.integers(0, 40))
+def test_decode_of_a_damaged_canonical_frame_matches_protobuf(tail, cut):
+    """A canonical head followed by anything: the fast path either reads it exactly as protobuf
+    does or leaves it to protobuf (which then parses it or raises FrameError)."""
+    good = codec.response(HeaderFields(message_id=5, service_id=2, function_id=3), 7, b"p" * 30)
+    data = good[:cut] + tail
+    try:
+        parsed = Frame_pb2.Frame.FromString(data)
+    except Exception:
+        parsed = None
+    try:
+        msg = codec.decode(data)
+    except FrameError:
+        msg = None
+    if msg is not None:
+        assert parsed is not None and parsed.payload == msg.payload
+        h = parsed.header
+        assert msg.header == HeaderFields.decode(h.frame_info, h.message_info, h.service_info, h.payload_info)
