@@ -90,9 +90,7 @@ def decode(data: bytes | memoryview) -> Message:
     if type(data) is bytes:
         words = _canonical_words(data)
         if words is not None:  # the usual shape, read without protobuf
-            msg = _new(Message)
-            msg.__dict__.update(header=HeaderFields.from_words(*words[:4]), payload=data[words[4]:])
-            return msg
+            return _message(HeaderFields.from_words(*words[:4]), data[words[4]:])
     frame = _parse_frame(data)
     if not frame.HasField("header"):
         raise FrameError("frame has no header")
@@ -103,15 +101,16 @@ def decode(data: bytes | memoryview) -> Message:
         raise FrameError(
             f"header announces a {header.payload_length}-byte payload but the frame carries {len(payload)}"
         )
-    msg = _new(Message)  # frozen: fill both fields at once, as HeaderFields.decode does
-    msg.__dict__.update(header=header, payload=payload)
-    return msg
+    return _message(header, payload)
 
 
 _new = object.__new__
-_CANONICAL_HEAD = struct.Struct("<3sIBIBIBI")  # the head frame_bytes writes for four non-zero words
-_CANONICAL_EMPTY = struct.Struct("<3sIBIBI")  # a frame with no payload: three non-zero words
-_EMPTY_HEAD = b"\x0a\x0f\x0d"
+
+
+def _message(header: HeaderFields, payload: bytes) -> Message:
+    msg = _new(Message)  # frozen: fill both fields at once, as HeaderFields.decode does
+    msg.__dict__.update(header=header, payload=payload)
+    return msg
 
 
 def _canonical_words(data: bytes) -> tuple[int, int, int, int, int] | None:
@@ -119,23 +118,22 @@ def _canonical_words(data: bytes) -> tuple[int, int, int, int, int] | None:
     ``frame_bytes`` (and protobuf) write a frame whose three first words are not zero, with no
     payload or one below 16 KiB: every frame our peers send, nearly. None for any other layout,
     which protobuf then parses."""
-    if len(data) == 17 and data.startswith(_EMPTY_HEAD):
-        _, frame_info, t2, message_info, t3, service_info = _CANONICAL_EMPTY.unpack(data)
-        return (frame_info, message_info, service_info, 0, 17) if t2 == 0x15 and t3 == 0x1D else None
-    if len(data) < 24 or not data.startswith(b"\x0a\x14\x0d"):
+    if len(data) == 17:  # no payload: frame_bytes' three-word head and nothing else
+        t = _THREE_WORDS.unpack(data)
+        return (t[3], t[5], t[7], 0, 17) if t[:2] == (0x0A, 15) and t[2::2] == _WORD_TAGS[:3] else None
+    if len(data) < 24:
         return None
-    _, frame_info, t2, message_info, t3, service_info, t4, payload_info = _CANONICAL_HEAD.unpack_from(data)
-    if t2 != 0x15 or t3 != 0x1D or t4 != 0x25 or data[22] != _PAYLOAD_TAG:
+    t = _FOUR_WORDS.unpack_from(data)
+    if t[:2] != (0x0A, 20) or t[2::2] != _WORD_TAGS or data[22] != _PAYLOAD_TAG:
         return None
-    n = data[23]
-    start = 24
-    if n >= 0x80:
+    n, start = data[23], 24
+    if n >= 0x80:  # a two-byte length varint (payloads up to 16 KiB)
         if len(data) < 25 or data[24] >= 0x80:
             return None
         n, start = (n & 0x7F) | data[24] << 7, 25
-    if n == 0 or start + n != len(data) or payload_info & 0xFFFFFF != n:
+    if n == 0 or start + n != len(data) or t[9] & 0xFFFFFF != n:
         return None  # (protobuf leaves an empty payload out; a wrong length is the general path's error)
-    return frame_info, message_info, service_info, payload_info, start
+    return t[3], t[5], t[7], t[9], start
 
 
 def _parse_frame(data: bytes | memoryview) -> PbMessage:

@@ -101,9 +101,9 @@ class Router:
             lead = not self._leader
             self._leader = True
         try:
-            self._send(codec.request(uid, session_id, message_id, b"" if request is None else request, device_id),
-                       lead)
-            if not self._await(pending, self.last_tx + timeout, lead):
+            sent = self._send(codec.request(uid, session_id, message_id, b"" if request is None else request,
+                                            device_id), lead)
+            if not self._await(pending, sent + timeout, lead):
                 raise KortexTimeoutError(f"no response to {describe_uid(uid)} within {timeout:.3g} s from {self.name}")
         finally:
             with self._lock:
@@ -120,8 +120,9 @@ class Router:
             return msg.payload
         return msg.parse(response_type)
 
-    def _send(self, frame: bytes, lead: bool) -> None:
-        self.last_tx = time.monotonic()
+    def _send(self, frame: bytes, lead: bool) -> float:
+        """Send a call's request; returns when it went out. A failed send gives up the lead."""
+        self.last_tx = now = time.monotonic()
         try:
             self.transport.send(frame)
         except BaseException:
@@ -130,6 +131,7 @@ class Router:
             if self.transport.closed:
                 self._on_close(self.transport.lost)
             raise
+        return now
 
     def send_only(self, uid: int, request: PbMessage | bytes | None = None, device_id: int = 0) -> None:
         """Send a request without waiting; its response (if any) is dropped quietly."""

@@ -79,9 +79,6 @@ class Transport:
         sock = self._sock
         if sock is None or self._closed.is_set():
             raise self._closed_error()
-        if spin <= 0 and timeout > self._wait_slice > 0:  # the usual case, first
-            data = self._recv(sock, 0)
-            return [] if data is None else self._frames(data)
         data = None
         if spin > 0 or timeout <= 0:
             data = self._recv_now(sock)
