@@ -23,39 +23,70 @@ wall-clock wait and the same outcome however loaded the machine is.
 from __future__ import annotations
 
 import socket
+import time
 from typing import Optional
 
 from .. import clock_wire
 from ..camera.sources import Frame
+from ..kortex import interrupts
 from ..kortex.framing import TcpFrameReader
 from ..pb import neucf_scene_pb2 as pb
 
 ADVANCE_TIMEOUT_S = 60.0
 _RECV_BYTES = 1 << 20  # an inline raw frame (an emulator on another host) is 1.5 MB
+_READ_SLICE_S = 0.05  # a wait for the reply looks for a Ctrl-C this often
 
 
 class ClockLink:
-    """The client end of the lockstep clock's socket: one AdvanceRequest, one SceneState."""
+    """The client end of the lockstep clock's socket: one AdvanceRequest, one SceneState.
+
+    An exchange is a held section for Ctrl-C (``kortex.interrupts``): a KeyboardInterrupt comes
+    between reads, and a reply it left unread is read and dropped by the next exchange, so no
+    exchange is answered with the reply to the one before it."""
 
     def __init__(self, host: str, port: int, timeout_s: float = ADVANCE_TIMEOUT_S) -> None:
         self._sock = socket.create_connection((host, port), timeout=5.0)
         self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        self._sock.settimeout(timeout_s)
+        self._sock.settimeout(_READ_SLICE_S)
+        self._timeout_s = timeout_s
         self._reader = TcpFrameReader()
+        self._unanswered = 0  # requests sent whose reply is not read yet
+        self._replies: list[bytes] = []  # read, not yet taken
         self.where = f"{host}:{port}"
+        interrupts.install()
 
     def exchange(self, request: pb.AdvanceRequest) -> pb.SceneState:
-        self._sock.sendall(clock_wire.pack(clock_wire.REQUEST, request))
-        frames: list[bytes] = []
-        while not frames:
-            data = self._sock.recv(_RECV_BYTES)
-            if not data:
-                raise ConnectionError(f"the emulator closed the lockstep clock's socket {self.where}")
-            frames = self._reader.feed(data)
-        reply = clock_wire.unpack(clock_wire.REPLY, frames[0], pb.AdvanceReply)
+        held = interrupts.hold()
+        try:
+            self._sock.sendall(clock_wire.pack(clock_wire.REQUEST, request))
+            self._unanswered += 1
+            reply = clock_wire.unpack(clock_wire.REPLY, self._latest_reply(), pb.AdvanceReply)
+        finally:
+            interrupts.release(held)
         if reply.error:
             raise RuntimeError(f"the emulator refused the advance: {reply.error}")
         return reply.state
+
+    def _latest_reply(self) -> bytes:
+        """Read until every request sent is answered; the last reply is this exchange's."""
+        deadline = time.monotonic() + self._timeout_s
+        while len(self._replies) < self._unanswered:
+            try:
+                data = self._sock.recv(_RECV_BYTES)
+            except TimeoutError:
+                interrupts.check()
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f"no answer from the lockstep clock {self.where} within "
+                                       f"{self._timeout_s:g} s") from None
+                continue
+            if not data:
+                raise ConnectionError(f"the emulator closed the lockstep clock's socket {self.where}")
+            self._replies += self._reader.feed(data)
+            interrupts.check()
+        last = self._replies[self._unanswered - 1]
+        del self._replies[:self._unanswered]
+        self._unanswered = 0
+        return last
 
     def close(self) -> None:
         self._sock.close()

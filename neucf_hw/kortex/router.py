@@ -11,6 +11,11 @@ notifications are handed to them, and when it has its own it passes the lead to 
 thread switch stands between the response and its caller. While no call has been made for
 ``IDLE_GRACE_S``, an idle reader thread watches the socket instead, so notifications and a lost
 connection are still seen; it never blocks while holding the lead.
+
+A call is one held section for Ctrl-C (see ``interrupts``): a KeyboardInterrupt in the main thread
+surfaces between reads, once the lead, the pending table and the TCP stream are in order, so the
+calls that follow (a Stop, say) are answered. The lead belongs to a call (or to ``pump``) and is
+given back by whoever holds it, however its call ends.
 """
 from __future__ import annotations
 
@@ -22,7 +27,7 @@ from typing import Callable, Optional, TypeVar
 
 from google.protobuf.message import Message as PbMessage
 
-from . import codec
+from . import codec, interrupts
 from .errors import FrameError, KortexConnectionError, KortexTimeoutError
 from .header import FrameType
 from .ids import describe_uid
@@ -42,15 +47,18 @@ IDLE_RECHECK_S = 0.005
 # How long the leading caller polls for its response without sleeping (see Transport.receive).
 DEFAULT_SPIN_S = 0.0
 _IDLE_POLL_S = 1.0
+_FOLLOWER_SLICE_S = 0.05  # a follower looks for a Ctrl-C this often
 
 
 class _Pending:
-    __slots__ = ("uid", "message", "error")
+    __slots__ = ("uid", "message", "error", "message_id", "counted")
 
     def __init__(self, uid: int) -> None:
         self.uid = uid
         self.message: Optional[codec.Message] = None
         self.error: Optional[BaseException] = None
+        self.message_id: Optional[int] = None  # set once it is in the pending table
+        self.counted = False  # counted among the callers
 
 
 class Router:
@@ -61,7 +69,7 @@ class Router:
         self.spin_s = spin_s
         self._lock = threading.Lock()
         self._turn = threading.Condition(self._lock)  # followers wait here for a response or the lead
-        self._leader = False  # a thread is reading the transport
+        self._lead_owner: object = None  # the call (or pump) whose thread reads the transport
         self._followers = 0
         self._callers = 0  # calls between send and return
         self._last_active = time.monotonic()
@@ -79,6 +87,11 @@ class Router:
         self.on_connection_lost: Callable[[BaseException], None] = lambda exc: None
         self._notify_thread.start()
         self._idle_thread.start()
+        interrupts.install()
+
+    @property
+    def _leader(self) -> bool:
+        return self._lead_owner is not None
 
     # ------------------------------------------------------------------ calls
     def call(
@@ -91,26 +104,26 @@ class Router:
     ) -> T | bytes:
         """Send a request and wait for its response. Errors raise KortexError subclasses."""
         pending = _Pending(uid)
-        with self._lock:
-            if self.closed_reason is not None:
-                raise KortexConnectionError(f"{self.name}: not connected ({self.closed_reason})")
-            message_id = self._allocate_id()
-            self._pending[message_id] = pending
-            session_id = self.session_id
-            self._callers += 1
-            lead = not self._leader
-            self._leader = True
+        held = interrupts.hold()
         try:
+            with self._lock:
+                if self.closed_reason is not None:
+                    raise KortexConnectionError(f"{self.name}: not connected ({self.closed_reason})")
+                message_id = self._allocate_id()
+                self._pending[message_id] = pending
+                pending.message_id = message_id
+                self._callers += 1
+                pending.counted = True
+                session_id = self.session_id
+                if self._lead_owner is None:
+                    self._lead_owner = pending
             sent = self._send(codec.request(uid, session_id, message_id, b"" if request is None else request,
-                                            device_id), lead)
-            if not self._await(pending, sent + timeout, lead):
+                                            device_id), pending)
+            if not self._await(pending, sent + timeout):
                 raise KortexTimeoutError(f"no response to {describe_uid(uid)} within {timeout:.3g} s from {self.name}")
         finally:
-            with self._lock:
-                self._callers -= 1
-                self._last_active = self.last_rx
-                if self._pending.get(message_id) is pending:
-                    del self._pending[message_id]
+            self._end_call(pending)
+            interrupts.release(held)
         if pending.error is not None:
             raise pending.error
         msg = pending.message
@@ -120,14 +133,26 @@ class Router:
             return msg.payload
         return msg.parse(response_type)
 
-    def _send(self, frame: bytes, lead: bool) -> float:
+    def _end_call(self, pending: _Pending) -> None:
+        """A call is over, however it ended: its lead, count and table entry are given back."""
+        with self._lock:
+            if self._lead_owner is pending:
+                self._lead_owner = None
+                if self._followers:
+                    self._turn.notify_all()
+            if pending.counted:
+                self._callers -= 1
+                self._last_active = self.last_rx
+            if pending.message_id is not None and self._pending.get(pending.message_id) is pending:
+                del self._pending[pending.message_id]
+
+    def _send(self, frame: bytes, pending: _Pending) -> float:
         """Send a call's request; returns when it went out. A failed send gives up the lead."""
         self.last_tx = now = time.monotonic()
         try:
             self.transport.send(frame)
         except BaseException:
-            if lead:
-                self._release_lead()
+            self._release_lead(pending)
             if self.transport.closed:
                 self._on_close(self.transport.lost)
             raise
@@ -140,7 +165,11 @@ class Router:
                 raise KortexConnectionError(f"{self.name}: not connected ({self.closed_reason})")
             message_id = self._allocate_id()
             session_id = self.session_id
-        self.transport.send(codec.request(uid, session_id, message_id, request or b"", device_id))
+        held = interrupts.hold()  # never half a frame on the stream
+        try:
+            self.transport.send(codec.request(uid, session_id, message_id, request or b"", device_id))
+        finally:
+            interrupts.release(held)
         self.last_tx = time.monotonic()
 
     def _allocate_id(self) -> int:
@@ -151,32 +180,33 @@ class Router:
         raise KortexConnectionError(f"{self.name}: 65536 requests outstanding")
 
     # ------------------------------------------------------- leader / follower
-    def _await(self, pending: _Pending, deadline: float, lead: bool) -> bool:
+    def _await(self, pending: _Pending, deadline: float) -> bool:
         """Wait for ``pending`` to be answered (or failed) by ``deadline``; False on timeout."""
         while True:
-            if lead:
+            if self._lead_owner is pending:
                 self._lead(pending, deadline)
             if pending.message is not None or pending.error is not None:
                 return True
             with self._lock:
-                while self._leader and pending.message is None and pending.error is None:
+                while self._lead_owner is not None and pending.message is None and pending.error is None:
                     remaining = deadline - time.monotonic()
                     if remaining <= 0:
                         return False
                     self._followers += 1
                     try:
-                        self._turn.wait(remaining)
+                        self._turn.wait(min(remaining, _FOLLOWER_SLICE_S))
                     finally:
                         self._followers -= 1
+                    interrupts.check()
                 if pending.message is not None or pending.error is not None:
                     return True
                 if deadline <= time.monotonic():
                     return False
-                self._leader = lead = True  # the lead was free: take it
+                self._lead_owner = pending  # the lead was free: take it
 
     def _lead(self, pending: _Pending, deadline: float) -> None:
         """Read and dispatch frames until ``pending`` is answered or ``deadline`` passes; then
-        give up the lead."""
+        give up the lead. A Ctrl-C is raised between reads, never inside one."""
         transport, spin = self.transport, self.spin_s
         try:
             while pending.message is None and pending.error is None:
@@ -185,38 +215,42 @@ class Router:
                     return
                 for frame in transport.receive(remaining, spin):
                     self._on_frame(frame)
+                interrupts.check()
         except KortexConnectionError:
             self._on_close(transport.lost)
         finally:
-            self._release_lead()
+            self._release_lead(pending)
 
-    def _release_lead(self) -> None:
+    def _release_lead(self, owner: object) -> None:
         with self._lock:
-            self._leader = False
-            if self._followers:
-                self._turn.notify_all()
+            if self._lead_owner is owner:
+                self._lead_owner = None
+                if self._followers:
+                    self._turn.notify_all()
 
     def pump(self) -> None:
         """Read and dispatch what has already arrived (notifications, late responses), without
         waiting; nothing to do while another thread reads."""
-        with self._lock:
-            if self._leader:
-                return
-            self._leader = True
+        held, owner = interrupts.hold(), object()
         try:
+            with self._lock:
+                if self._lead_owner is not None:
+                    return
+                self._lead_owner = owner
             for frame in self.transport.receive(0.0):
                 self._on_frame(frame)
         except KortexConnectionError:
             self._on_close(self.transport.lost)
         finally:
-            self._release_lead()
+            self._release_lead(owner)
+            interrupts.release(held)
 
     def _idle_loop(self) -> None:
         """Watch the socket while no caller does: notifications, late responses, a lost connection."""
         transport = self.transport
         while not transport.closed and self.closed_reason is None:
             with self._lock:
-                busy = self._callers or self._leader
+                busy = self._callers or self._lead_owner is not None
                 quiet_for = time.monotonic() - self._last_active
             if busy or quiet_for < IDLE_GRACE_S:
                 transport.wait_closed(IDLE_RECHECK_S if busy else IDLE_GRACE_S - quiet_for)

@@ -92,7 +92,7 @@ class Transport:
             data = self._recv(sock, 0)
         elif data is None and timeout > 0:
             try:
-                ready = self._reader_poll.poll(max(0, int(timeout * 1000 + 0.999)))
+                ready = self._reader_poll.poll(max(0, int(min(timeout, _WAIT_SLICE_S) * 1000 + 0.999)))
             except (OSError, ValueError) as exc:
                 self._lost(exc)
                 raise self._closed_error() from None
