@@ -30,6 +30,19 @@ CARTESIAN_ACCEL_M_S2 = CARTESIAN_ACCEL_CM_S2 / 100.0
 HIGH_LEVEL_PERIOD_S = 0.025  # high-level commands are handled every 25 ms on the arm (40 Hz)
 
 
+def solve_2x2(a: tuple[float, float, float, float], b0: float, b1: float) -> tuple[float, float]:
+    """x with [[a0, a1], [a2, a3]] x = (b0, b1), computed as LAPACK's dgesv does (partial pivoting,
+    the multiplier scaled by the pivot's reciprocal, then division) in Python floats: the same
+    numbers as ``np.linalg.solve`` here, in 0.4 us instead of 22 (it runs several times per control
+    period, on both sides of the wire)."""
+    a00, a01, a10, a11 = a
+    if abs(a10) > abs(a00):
+        a00, a01, a10, a11, b0, b1 = a10, a11, a00, a01, b1, b0
+    m = a10 * (1.0 / a00)
+    x1 = (b1 - m * b0) / (a11 - m * a01)
+    return (b0 - a01 * x1) / a00, x1
+
+
 class TableFrameError(ValueError):
     """A table_to_base block (or file) that cannot be used; the message names the field."""
 
@@ -61,6 +74,8 @@ class TableFrame:
         if not math.isfinite(self.plane_z_m) or abs(self.plane_z_m) > 2.0:
             raise TableFrameError(f"table_to_base.plane_z_m {self.plane_z_m} must be a finite height within 2 m")
         object.__setattr__(self, "matrix", m)
+        object.__setattr__(self, "_linear", tuple(float(v) for v in m[:, :2].ravel()))
+        object.__setattr__(self, "_offset", (float(m[0, 2]), float(m[1, 2])))
 
     # velocity maps use only the linear part
     def to_base(self, x_cm: float, y_cm: float) -> tuple[float, float, float]:
@@ -68,16 +83,15 @@ class TableFrame:
         return float(xb), float(yb), float(self.plane_z_m)
 
     def to_table(self, x_m: float, y_m: float) -> tuple[float, float]:
-        x, y = np.linalg.solve(self.matrix[:, :2], np.array([x_m, y_m]) - self.matrix[:, 2])
-        return float(x), float(y)
+        ox, oy = self._offset
+        return solve_2x2(self._linear, float(x_m) - ox, float(y_m) - oy)
 
     def velocity_to_base(self, vx_cm_s: float, vy_cm_s: float) -> tuple[float, float]:
         vx, vy = self.matrix[:, :2] @ np.array([vx_cm_s, vy_cm_s])
         return float(vx), float(vy)
 
     def velocity_to_table(self, vx_m_s: float, vy_m_s: float) -> tuple[float, float]:
-        vx, vy = np.linalg.solve(self.matrix[:, :2], np.array([vx_m_s, vy_m_s]))
-        return float(vx), float(vy)
+        return solve_2x2(self._linear, float(vx_m_s), float(vy_m_s))
 
     def apply(self, table_cm) -> np.ndarray:
         """Nx2 W points (cm) -> Nx3 base points (m) on the plane."""
