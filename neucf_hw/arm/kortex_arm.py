@@ -10,6 +10,7 @@ from typing import Callable, Iterator, Optional, Sequence
 
 from google.protobuf.message import Message as PbMessage
 
+from ..kortex import interrupts
 from ..kortex.errors import KortexConnectionError, KortexError
 from ..kortex.ids import BASE, uid
 from ..kortex.router import Router
@@ -536,16 +537,21 @@ class KortexArm(ArmDriver):
         router = self._router
         if router is not None and router.connected:
             router.pump()  # a notification that came in since the last call is dispatched now
-        with self._events:
-            while True:
-                note = self._last_event.get(handle)
-                if note is not None and note.action_event in (Base_pb2.ACTION_END, Base_pb2.ACTION_ABORT):
-                    break
-                remaining = deadline - time.monotonic()
-                if remaining <= 0:
-                    raise ArmTimeoutError(f"motion did not finish within {timeout_s:g} s", sub_code="METHOD_TIMEOUT",
-                                          hint="Stop the arm and check what blocks it")
-                self._events.wait(min(remaining, 0.5))
+        held = interrupts.hold()  # a Ctrl-C comes between waits, never inside Condition.wait
+        try:
+            with self._events:
+                while True:
+                    note = self._last_event.get(handle)
+                    if note is not None and note.action_event in (Base_pb2.ACTION_END, Base_pb2.ACTION_ABORT):
+                        break
+                    remaining = deadline - time.monotonic()
+                    if remaining <= 0:
+                        raise ArmTimeoutError(f"motion did not finish within {timeout_s:g} s",
+                                              sub_code="METHOD_TIMEOUT", hint="Stop the arm and check what blocks it")
+                    self._events.wait(min(remaining, interrupts.SLICE_S))
+                    interrupts.check()
+        finally:
+            interrupts.release(held)
         if note.action_event == Base_pb2.ACTION_END:
             return MotionResult(True, "end")
         sub = note.abort_details

@@ -34,7 +34,6 @@ from ..pb import neucf_scene_pb2 as pb
 
 ADVANCE_TIMEOUT_S = 60.0
 _RECV_BYTES = 1 << 20  # an inline raw frame (an emulator on another host) is 1.5 MB
-_READ_SLICE_S = 0.05  # a wait for the reply looks for a Ctrl-C this often
 
 
 class ClockLink:
@@ -47,7 +46,7 @@ class ClockLink:
     def __init__(self, host: str, port: int, timeout_s: float = ADVANCE_TIMEOUT_S) -> None:
         self._sock = socket.create_connection((host, port), timeout=5.0)
         self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        self._sock.settimeout(_READ_SLICE_S)
+        self._sock.settimeout(interrupts.SLICE_S)
         self._timeout_s = timeout_s
         self._reader = TcpFrameReader()
         self._unanswered = 0  # requests sent whose reply is not read yet

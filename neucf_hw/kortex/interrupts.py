@@ -17,6 +17,7 @@ from __future__ import annotations
 import signal
 import threading
 
+SLICE_S = 0.05  # how long a held wait sleeps before it looks for a Ctrl-C again
 _MAIN = threading.main_thread().ident
 _get_ident = threading.get_ident
 

@@ -47,7 +47,6 @@ IDLE_RECHECK_S = 0.005
 # How long the leading caller polls for its response without sleeping (see Transport.receive).
 DEFAULT_SPIN_S = 0.0
 _IDLE_POLL_S = 1.0
-_FOLLOWER_SLICE_S = 0.05  # a follower looks for a Ctrl-C this often
 
 
 class _Pending:
@@ -194,7 +193,7 @@ class Router:
                         return False
                     self._followers += 1
                     try:
-                        self._turn.wait(min(remaining, _FOLLOWER_SLICE_S))
+                        self._turn.wait(min(remaining, interrupts.SLICE_S))
                     finally:
                         self._followers -= 1
                     interrupts.check()
@@ -273,7 +272,16 @@ class Router:
         """Wait until the callbacks of every notification received so far have run."""
         done = threading.Event()
         self._notify_queue.put((lambda _payload: done.set(), b""))
-        return done.wait(timeout)
+        deadline = time.monotonic() + timeout
+        held = interrupts.hold()  # a Ctrl-C comes between waits, never inside Event.wait
+        try:
+            while not done.wait(max(0.0, min(interrupts.SLICE_S, deadline - time.monotonic()))):
+                interrupts.check()
+                if time.monotonic() >= deadline:
+                    return False
+            return True
+        finally:
+            interrupts.release(held)
 
     def _notify_loop(self) -> None:
         while True:

@@ -17,13 +17,14 @@ import threading
 import time
 from typing import Optional
 
+from . import interrupts
 from .errors import KortexConnectionError
 from .framing import MAX_UDP_DATAGRAM, TcpFrameReader, check_udp, encode_tcp
 
 log = logging.getLogger(__name__)
 
 _RECV_BYTES = 1 << 16
-_WAIT_SLICE_S = 0.05  # longest a blocking read waits before the deadline is looked at again
+_WAIT_SLICE_S = interrupts.SLICE_S  # longest a blocking read waits before the deadline (or a Ctrl-C) is looked at again
 
 
 def _timeval(seconds: float) -> bytes:
