@@ -247,9 +247,9 @@ class BaseService:
 
     def _twist_motion(self, tc: Base_pb2.TwistCommand) -> Callable[[], int]:
         t = tc.twist
-        linear = np.array([t.linear_x, t.linear_y, t.linear_z], dtype=float)
-        angular = np.array([t.angular_x, t.angular_y, t.angular_z], dtype=float)
-        check_finite(np.r_[linear, angular], "twist")
+        values = (t.linear_x, t.linear_y, t.linear_z, t.angular_x, t.angular_y, t.angular_z)
+        check_finite(values, "twist")  # (one per twist, 40 Hz: no np.r_, which costs more than the rest)
+        linear, angular = np.array(values[:3], dtype=float), np.array(values[3:], dtype=float)
         frame = {Common_pb2.CARTESIAN_REFERENCE_FRAME_TOOL: "tool"}.get(tc.reference_frame, "base")
         return lambda: self.arm.set_twist(linear, angular, frame=frame)
 

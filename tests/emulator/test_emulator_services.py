@@ -83,6 +83,20 @@ def test_twist_at_1m_s_is_held_to_25cm_s_and_stop_brings_rest(emu, client):
     assert np.linalg.norm(emu.core.arm.tool_twist()[:3]) < 1e-3
 
 
+@pytest.mark.parametrize("field,value", [("linear_x", math.nan), ("linear_y", math.inf), ("angular_z", -math.inf)])
+def test_a_twist_that_is_not_finite_is_refused_and_moves_nothing(emu, client, field, value):
+    """What a raw client sends (the driver would refuse it first): INVALID_PARAM, the arm still."""
+    cmd = Base_pb2.TwistCommand(reference_frame=Common_pb2.CARTESIAN_REFERENCE_FRAME_BASE)
+    cmd.twist.linear_z = 0.05  # a valid part beside the bad one
+    setattr(cmd.twist, field, value)
+    with pytest.raises(KortexServerError) as info:
+        client.call("Base.SendTwistCommand", cmd)
+    assert info.value.error_code == Errors_pb2.ERROR_DEVICE and info.value.sub_code == Errors_pb2.INVALID_PARAM
+    assert "not a finite number" in str(info.value)
+    emu.core.clock.advance(0.2)
+    assert np.linalg.norm(emu.core.arm.tool_twist()) < 1e-9
+
+
 def test_estop_faults_until_clear_faults(emu, client):
     client.call("Base.ApplyEmergencyStop")
     state = client.call("Base.GetArmState", response=Base_pb2.ArmStateInformation)
