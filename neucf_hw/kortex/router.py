@@ -117,7 +117,7 @@ class Router:
                 if self._lead_owner is None:
                     self._lead_owner = pending
             sent = self._send(codec.request(uid, session_id, message_id, b"" if request is None else request,
-                                            device_id), pending)
+                                            device_id))
             if not self._await(pending, sent + timeout):
                 raise KortexTimeoutError(f"no response to {describe_uid(uid)} within {timeout:.3g} s from {self.name}")
         finally:
@@ -135,23 +135,19 @@ class Router:
     def _end_call(self, pending: _Pending) -> None:
         """A call is over, however it ended: its lead, count and table entry are given back."""
         with self._lock:
-            if self._lead_owner is pending:
-                self._lead_owner = None
-                if self._followers:
-                    self._turn.notify_all()
+            self._drop_lead(pending)
             if pending.counted:
                 self._callers -= 1
                 self._last_active = self.last_rx
             if pending.message_id is not None and self._pending.get(pending.message_id) is pending:
                 del self._pending[pending.message_id]
 
-    def _send(self, frame: bytes, pending: _Pending) -> float:
-        """Send a call's request; returns when it went out. A failed send gives up the lead."""
+    def _send(self, frame: bytes) -> float:
+        """Send a call's request; returns when it went out (the call's end gives up its lead)."""
         self.last_tx = now = time.monotonic()
         try:
             self.transport.send(frame)
         except BaseException:
-            self._release_lead(pending)
             if self.transport.closed:
                 self._on_close(self.transport.lost)
             raise
@@ -222,10 +218,14 @@ class Router:
 
     def _release_lead(self, owner: object) -> None:
         with self._lock:
-            if self._lead_owner is owner:
-                self._lead_owner = None
-                if self._followers:
-                    self._turn.notify_all()
+            self._drop_lead(owner)
+
+    def _drop_lead(self, owner: object) -> None:
+        """Give up the lead if ``owner`` holds it (the lock held)."""
+        if self._lead_owner is owner:
+            self._lead_owner = None
+            if self._followers:
+                self._turn.notify_all()
 
     def pump(self) -> None:
         """Read and dispatch what has already arrived (notifications, late responses), without
@@ -249,7 +249,7 @@ class Router:
         transport = self.transport
         while not transport.closed and self.closed_reason is None:
             with self._lock:
-                busy = self._callers or self._lead_owner is not None
+                busy = self._callers or self._leader
                 quiet_for = time.monotonic() - self._last_active
             if busy or quiet_for < IDLE_GRACE_S:
                 transport.wait_closed(IDLE_RECHECK_S if busy else IDLE_GRACE_S - quiet_for)
