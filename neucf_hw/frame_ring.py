@@ -5,9 +5,9 @@ emulator source: the slot layout is defined here once).
 A 960x540 raw frame is 1.5 MB; over gRPC its copies and HTTP/2 flow control cost more than
 rendering it. With encoding SHARED_MEMORY the emulator writes the pixels into the next slot of a
 ring kept in one file (under /dev/shm where there is one, i.e. in memory) and answers with the
-file, the slot and the frame index; the client copies the slot out and checks that the index at
-the slot's head is still the one it was promised (a reader more than ``slots`` frames late gets
-an error, never another frame's pixels).
+file, the slot and the frame index; the client copies the slot out (or, in lockstep, uses it in
+place) and checks that the index at the slot's head is still the one it was promised (a reader
+more than ``slots`` frames late gets an error, never another frame's pixels).
 
 Slot layout: 8-byte little-endian frame index, then height*width*3 bytes. The file is removed
 when the scene service stops; files of emulator processes that no longer exist are removed when
@@ -118,19 +118,35 @@ class RingReader:
     def read(self, path: str, offset: int, size: int, index: int) -> np.ndarray:
         """The pixels of frame ``index`` (a flat uint8 copy); OSError when the file cannot be
         opened (not on this host), LookupError when the slot already holds a later frame."""
+        pixels = self.view(path, offset, size, index).copy()
+        self.check(path, offset, index)
+        return pixels
+
+    def view(self, path: str, offset: int, size: int, index: int) -> np.ndarray:
+        """The pixels of frame ``index`` in place (a flat read-only view, no copy): they stay the
+        frame's until the writer comes round to the slot again, so whoever uses them must
+        :meth:`check` afterwards (or :meth:`holds`). Errors as :meth:`read`."""
         m = self._map(path)
         if offset + HEADER.size + size > len(m):
             raise LookupError(f"slot at {offset} (+{size} bytes) is outside the ring {path}")
-        start = offset + HEADER.size
-        before = HEADER.unpack_from(m, offset)[0]
-        pixels = np.frombuffer(m, np.uint8, size, start).copy()
-        after = HEADER.unpack_from(m, offset)[0]
-        if not before == after == index:
+        self.check(path, offset, index)
+        return np.frombuffer(m, np.uint8, size, offset + HEADER.size)
+
+    def holds(self, path: str, offset: int, index: int) -> bool:
+        """Whether the slot at ``offset`` still holds frame ``index``."""
+        return HEADER.unpack_from(self._map(path), offset)[0] == index
+
+    def check(self, path: str, offset: int, index: int) -> None:
+        """LookupError unless the slot still holds frame ``index``."""
+        held = HEADER.unpack_from(self._map(path), offset)[0]
+        if held != index:
             raise LookupError(f"frame {index} was overwritten in the ring before it was read "
-                              f"(the slot holds frame {after})")
-        return pixels
+                              f"(the slot holds frame {held})")
 
     def close(self) -> None:
         for m in self._maps.values():
-            m.close()
+            try:
+                m.close()
+            except BufferError:  # a borrowed view is still held: the map closes when the last one goes
+                pass
         self._maps.clear()

@@ -9,6 +9,7 @@ import numpy as np
 from ..beacons import BeaconState
 from .calibration import Calibration
 from .detect import BeaconDetector, DetectorConfig
+from .errors import SourceError
 from .sources import Frame, FrameSource
 from .tracking import BeaconTracker, TrackerConfig
 
@@ -31,8 +32,13 @@ class BeaconPipeline:
         self.tracker = BeaconTracker(calib.table_size_cm, tracker)
 
     def process(self, frame: Frame) -> Observation:
+        """Detect and track; a borrowed frame (``Frame.lease``) whose pixels were overwritten while
+        they were read raises SourceError and leaves the tracker as it was."""
         t0 = time.perf_counter()
-        states = self.tracker.update(self.detector.detect(frame.image), frame.t)
+        detections = self.detector.detect(frame.image)
+        if frame.lease is not None and not frame.lease():
+            raise SourceError(f"frame {frame.index} was overwritten in shared memory while it was read")
+        states = self.tracker.update(detections, frame.t)
         return Observation(frame, states, (time.perf_counter() - t0) * 1e3)
 
     def step(self) -> Observation | None:

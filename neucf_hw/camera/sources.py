@@ -17,9 +17,9 @@ import glob
 import logging
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any, Callable, Iterator, Optional
 from urllib.parse import parse_qsl, unquote, urlsplit
 
 import cv2
@@ -37,6 +37,19 @@ class Frame:
     image: np.ndarray  # BGR uint8, HxWx3
     t: float  # seconds, clock of the source
     index: int
+    #: For a frame borrowed from the emulator's shared memory (``EmulatorSource.frame_of(msg,
+    #: borrow=True)``): True while ``image``, a read-only view of a ring slot, still holds this
+    #: frame. Check it after using the pixels; copy them (``owned``) to keep them. None: owned.
+    lease: Optional[Callable[[], bool]] = field(default=None, compare=False, repr=False)
+
+    def owned(self) -> "Frame":
+        """This frame with pixels of its own (itself, unless borrowed)."""
+        if self.lease is None:
+            return self
+        image = self.image.copy()
+        if not self.lease():
+            raise SourceError(f"frame {self.index} was overwritten in the emulator's shared memory before it was copied")
+        return Frame(image, self.t, self.index)
 
 
 class FrameSource(abc.ABC):
@@ -356,10 +369,16 @@ class EmulatorSource(FrameSource):
             raise SourceError(f"emulator frame request failed: {e.code().name} {e.details() or ''}".strip()) from None
         return self.frame_of(msg)
 
-    def frame_of(self, msg) -> Frame:
-        """A Frame from a neucf.scene.CameraFrame (pixels inline, or in the emulator's shared memory)."""
+    def frame_of(self, msg, borrow: bool = False) -> Frame:
+        """A Frame from a neucf.scene.CameraFrame (pixels inline, or in the emulator's shared
+        memory). ``borrow``: a shared-memory frame's pixels are used in place, not copied (see
+        ``Frame.lease``); for a reader that is done with them before the emulator renders
+        ``frame_ring.SLOTS`` more frames, as a lockstep runner is."""
+        if msg.HasField("shared_memory") and borrow:
+            img, lease = self._shared_pixels(msg, borrow=True)
+            return Frame(img.reshape(msg.height, msg.width, 3), float(msg.time_s), int(msg.index), lease)
         if msg.HasField("shared_memory"):
-            img = self._shared_pixels(msg).reshape(msg.height, msg.width, 3)
+            img = self._shared_pixels(msg)[0].reshape(msg.height, msg.width, 3)
         else:
             img = decode_camera_frame(msg.width, msg.height, msg.encoding, msg.data)
         return Frame(img, float(msg.time_s), int(msg.index))
@@ -371,15 +390,19 @@ class EmulatorSource(FrameSource):
             self._stream.cancel()
             self._stream = None
 
-    def _shared_pixels(self, msg) -> np.ndarray:
+    def _shared_pixels(self, msg, borrow: bool = False) -> tuple[np.ndarray, Optional[Callable[[], bool]]]:
+        """The flat pixels of a shared-memory frame (a copy, or borrowed: a view and its lease)."""
         from ..frame_ring import RingReader
 
         slot = msg.shared_memory
         if slot.size != msg.width * msg.height * 3:
             raise SourceError(f"shared-memory frame has {slot.size} bytes, expected {msg.width}x{msg.height}x3")
-        self._ring = self._ring or RingReader()
+        ring = self._ring = self._ring or RingReader()
+        path, offset, index = slot.path, slot.offset, msg.index
         try:
-            return self._ring.read(slot.path, slot.offset, slot.size, msg.index)
+            if not borrow:
+                return ring.read(path, offset, slot.size, index), None
+            return ring.view(path, offset, slot.size, index), lambda: ring.holds(path, offset, index)
         except OSError as e:
             raise SourceError(f"cannot open the emulator's shared frame memory {slot.path} ({e.strerror}): "
                               f"encoding=shm needs the emulator on this host; use encoding=raw") from None

@@ -114,7 +114,8 @@ class LockstepExchange:
             state = self._link.exchange(request)
         else:
             state = w.scene.Advance(request, timeout=ADVANCE_TIMEOUT_S)
-        self._frame = w.source.frame_of(state.frame) if state.HasField("frame") else None
+        # borrowed: the runner detects on the pixels in place before its next advance (EmulatorWorld.beacons)
+        self._frame = w.source.frame_of(state.frame, borrow=True) if state.HasField("frame") else None
         if state.notifications_published != self._published:
             self._published = state.notifications_published
             w.arm.catch_up()

@@ -346,8 +346,19 @@ def run_cells(tasks: list[CellTask], jobs: int, order: PlanOrder,
         _run_cells(tasks, jobs, order, progress, check)
 
 
+def longest_first(tasks: list[CellTask]) -> list[CellTask]:
+    """The order cells are handed out in: the most trials first (longest-processing-time first),
+    then the plan's order. Cells with cues run a third, unrecorded trial, and the built-in set
+    lists them last: left there, one of them ran alone at the end while the other workers idled.
+    The output keeps the plan's order (``PlanOrder``); a cell's numbers do not depend on when it ran."""
+    def trials(task: CellTask) -> int:
+        setup = next(su for su in task.scenario.setups if su.name == task.setup)
+        return ExperimentPlan([task.scenario], controllers=task.controllers).cell_trials(setup)
+    return sorted(tasks, key=lambda t: (-trials(t), t.index))
+
+
 def _run_cells(tasks: list[CellTask], jobs: int, order: PlanOrder, progress, check: Callable[[], None]) -> None:
-    pending, reruns, reported = deque(tasks), Counter(), Counter()
+    pending, reruns, reported = deque(longest_first(tasks)), Counter(), Counter()
     pool = CellPool(max(1, min(jobs, len(tasks))))
     finished = False
     try:

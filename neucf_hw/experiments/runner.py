@@ -196,6 +196,11 @@ class ExperimentPlan:
     def trials(self) -> int:
         return len(self.cells()) * len(self.controllers)
 
+    def cell_trials(self, setup: Setup) -> int:
+        """The trials one cell of ``setup`` runs: every controller, and the pace setter's unrecorded
+        single reach where the setup has cues (``run_cell``)."""
+        return len(self.controllers) + (1 if setup.has_cues and len(self.controllers) > 1 else 0)
+
     def cells(self) -> list[tuple[Scenario, Setup, int]]:
         """(scenario, setup, repeat) in the order they run."""
         return [(sc, su, r) for sc in self.scenarios for su in sc.setups
@@ -216,10 +221,6 @@ def _single_reach_time(world: World, scenario: Scenario, setup: Setup, repeat: i
                      neucf_params=neucf_params, pace=Pace(command=command), observer=observer).operating_time_s
 
 
-def _has_cues(setup: Setup) -> bool:
-    return any(e.t > 0 or e.after_onset or e.half_way for e in setup.events)
-
-
 def run_cell(world: World, plan: ExperimentPlan, scenario: Scenario, setup: Setup, repeat: int,
              on_result: Callable[[TrialResult], None], neucf_params: Optional[NeuCFParams] = None,
              observer: Optional["RunObserver"] = None) -> None:
@@ -229,10 +230,10 @@ def run_cell(world: World, plan: ExperimentPlan, scenario: Scenario, setup: Setu
     for i, controller in enumerate(plan.controllers):
         result = run_trial(world, scenario, setup, repeat, controller, seed=seed, neucf_params=neucf_params,
                            pace=pace, observer=observer)
-        if i == 0:
+        if i == 0 and len(plan.controllers) > 1:  # the pace for the others (none follow: no single reach)
             total = result.operating_time_s
             single = (_single_reach_time(world, scenario, setup, repeat, controller, seed, plan.command, neucf_params,
-                                         observer) if _has_cues(setup) else total) or total
+                                         observer) if setup.has_cues else total) or total
             pace = Pace(single if setup.expected.stop else total, first_leg_s=single, command=plan.command)
         on_result(result)
 

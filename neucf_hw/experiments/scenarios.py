@@ -100,6 +100,11 @@ class Setup:
             return None
         return self.final_beacons()[self.expected.reach_id].position_cm
 
+    @property
+    def has_cues(self) -> bool:
+        """Whether anything happens after the opening scene (a stop, switch or later event)."""
+        return any(e.t > 0 or e.after_onset or e.half_way for e in self.events)
+
     def without_cues(self) -> "Setup":
         """The same setup with only its opening scene (no stop, switch or later events): the
         single reach, whose duration paces a controller that takes its pace from outside."""

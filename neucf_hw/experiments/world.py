@@ -13,6 +13,7 @@ from typing import Optional
 
 from ..arm import ArmDriver, open_arm
 from ..beacons import BeaconState
+from ..camera.errors import SourceError
 from .lockstep import LockstepExchange
 from .scenarios import BeaconEvent
 
@@ -112,14 +113,24 @@ class EmulatorWorld(World):
         t = self.now()
         self._lockstep.camera_in_use()
         if t - self._last_frame_t >= 1.0 / self.camera_fps - 1e-9:
-            frame = self._lockstep.frame_at(t) or self.source.read()
+            frame, states = self._lockstep.frame_at(t), None
             if frame is not None:
-                self._states = self.pipeline.process(frame).beacons
+                try:
+                    states = self.pipeline.process(frame).beacons
+                except SourceError as exc:  # a borrowed frame overwritten: another client takes frames too
+                    log.warning("%s: taking a new one", exc)
+                    frame = None
+            if frame is None:
+                frame = self.source.read()
+                states = None if frame is None else self.pipeline.process(frame).beacons
+            if frame is not None:
+                self._states = states
                 self._last_frame_t = frame.t
-                self.last_frame = frame
+                self.last_frame = frame  # may be borrowed: Frame.owned() to keep its pixels
         return self._states
 
     def close(self) -> None:
+        self.last_frame = None  # may be borrowed from the ring the source closes
         try:
             self.arm.close()
         finally:

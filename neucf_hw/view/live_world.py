@@ -49,7 +49,7 @@ class LiveWorld:
         frame = getattr(self.inner, "last_frame", None)
         if frame is not None and frame is not self._frame:
             self._frame = frame
-            self.hub.publish(FRAME, (frame, states))
+            self.hub.publish(FRAME, (frame.owned(), states))  # the hub's readers keep it past the next advance
         return states
 
     def apply(self, event: Any) -> None:

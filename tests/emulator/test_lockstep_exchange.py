@@ -108,6 +108,61 @@ def test_the_ring_refuses_a_frame_that_was_overwritten(tmp_path) -> None:
     assert not list(tmp_path.iterdir())  # the file is removed
 
 
+def test_a_borrowed_slot_is_used_in_place_and_knows_when_it_was_overwritten(tmp_path) -> None:
+    ring = FrameRing(12, slots=2, folder=tmp_path)
+    reader = RingReader()
+    try:
+        first = ring.put(np.arange(12, dtype=np.uint8), index=1)
+        view = reader.view(*first, index=1)
+        assert list(view) == list(range(12)) and not view.flags.writeable
+        assert reader.holds(first[0], first[1], 1)
+        ring.put(np.zeros(12, np.uint8), index=2)
+        assert reader.holds(first[0], first[1], 1)  # the other slot: frame 1 is still there
+        ring.put(np.ones(12, np.uint8), index=3)  # frame 3 takes frame 1's slot: the view now shows it
+        assert not reader.holds(first[0], first[1], 1) and list(view) == [1] * 12
+        with pytest.raises(LookupError, match="overwritten"):
+            reader.check(first[0], first[1], 1)
+        with pytest.raises(LookupError, match="overwritten"):
+            reader.view(*first, index=1)
+    finally:
+        reader.close()
+        ring.close()
+
+
+def test_lockstep_frames_are_borrowed_and_one_overwritten_while_read_is_taken_again(emu, world, monkeypatch,
+                                                                                  caplog) -> None:
+    """The runner detects on the emulator's shared memory in place (no 1.5 MB copy per frame). If
+    the slot is written again while it is read (another client taking frames from the same
+    emulator), the tracker keeps nothing of it and the world takes a fresh frame."""
+    world.reset()
+    emu.scene.place("target", 20.0, 30.0)
+    world.beacons()
+    world.wait(0.075)
+    frame = world._lockstep._frame
+    assert frame is not None and frame.lease is not None and frame.lease()
+    assert not frame.image.flags.writeable
+    other = open_source(f"emulator://127.0.0.1:{emu.scene_port}?encoding=shm")
+    detect = world.pipeline.detector.detect
+    updates = []
+    monkeypatch.setattr(world.pipeline.tracker, "update",
+                        lambda dets, t, _u=world.pipeline.tracker.update: updates.append(t) or _u(dets, t))
+
+    def detect_while_others_read(image):
+        for _ in range(4):  # frame_ring.SLOTS frames later the borrowed slot is written again
+            other.read()
+        return detect(image)
+
+    monkeypatch.setattr(world.pipeline.detector, "detect", detect_while_others_read)
+    try:
+        states = world.beacons()
+    finally:
+        other.close()
+    assert "overwritten in shared memory" in caplog.text
+    assert len(updates) == 1  # the fresh frame reached the tracker, the overwritten one never did
+    assert world.last_frame.index > frame.index and world.last_frame.lease is None  # the fresh frame, a copy
+    assert [round(b.table_cm[0]) for b in states] == [20]
+
+
 def test_shared_memory_from_another_host_is_a_clear_error(emu) -> None:
     src = open_source(f"emulator://127.0.0.1:{emu.scene_port}?encoding=shm")
     try:

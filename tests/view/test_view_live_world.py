@@ -4,8 +4,10 @@ from __future__ import annotations
 import time
 
 import grpc
+import numpy as np
 import pytest
 
+from neucf_hw.camera.sources import Frame
 from neucf_hw.experiments.scenarios import BeaconEvent
 from neucf_hw.view.hub import Hub
 from neucf_hw.view.live_world import LiveWorld
@@ -74,11 +76,24 @@ def test_new_camera_frames_are_published_once():
     reader = hub.reader()
     live.beacons()
     assert reader.changed(FRAME) is None  # no frame yet
-    inner.last_frame = frame = object()
+    inner.last_frame = frame = Frame(np.zeros((2, 3, 3), np.uint8), 0.5, 1)
     assert live.beacons() == ["b"]
     assert reader.changed(FRAME) == (frame, ["b"])
     live.beacons()
     assert reader.changed(FRAME) is None  # the same frame is not published again
+
+
+def test_a_borrowed_frame_is_published_as_a_copy():
+    """A lockstep frame is a view of the emulator's shared memory, valid until the emulator writes
+    that slot again; the hub's readers keep frames longer, so they get pixels of their own."""
+    hub, inner = Hub(), FakeWorld()
+    live, reader = LiveWorld(inner, hub), hub.reader()
+    slot = np.full((2, 3, 3), 7, np.uint8)
+    inner.last_frame = Frame(slot, 0.5, 4, lease=lambda: True)
+    live.beacons()
+    published, _states = reader.changed(FRAME)
+    slot[:] = 9  # the emulator renders a later frame into the slot
+    assert published.lease is None and published.index == 4 and (published.image == 7).all()
 
 
 def test_scripted_edits_of_beacons_the_viewer_removed_are_skipped(caplog):
