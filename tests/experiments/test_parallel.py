@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from neucf_hw.cli.main import main as neucf
-from neucf_hw.experiments.parallel import CellTask, PlanOrder, run_parallel
+from neucf_hw.experiments.parallel import CellTask, PlanOrder, cell_tasks, longest_first, run_parallel
 from neucf_hw.experiments.runner import ExperimentPlan
 from neucf_hw.experiments.scenarios import load_builtin
 
@@ -143,8 +143,44 @@ def test_plan_order_hands_cells_on_in_the_plans_order() -> None:
     assert kept == [(0, "a"), (2, "c")]
 
 
+def test_cells_with_cues_are_handed_out_first_and_the_rest_in_the_plans_order() -> None:
+    """Longest first: a cell with cues runs the pace setter's single reach as a third trial; the
+    built-in set lists those cells last, where one of them ran alone while the other worker idled."""
+    plan = ExperimentPlan([load_builtin("static_1"), load_builtin("switch_1")], repeats=2)
+    tasks = cell_tasks(plan)
+    first = longest_first(tasks)
+    assert sorted(t.index for t in first) == [t.index for t in tasks]
+    labels = [t.label for t in first]
+    assert labels[:6] == [f"switch_1/{s} r{r}" for s in "ABC" for r in (1, 2)]
+    assert labels[6:] == [f"static_1/{s} r{r}" for s in "ABC" for r in (1, 2)]
+    setup = load_builtin("switch_1").setups[0]
+    assert plan.cell_trials(setup) == 3 and ExperimentPlan([], controllers=("neucf",)).cell_trials(setup) == 1
+
+
 def test_jobs_with_a_real_arm_is_refused(capsys, tmp_path) -> None:
     code = neucf(["experiments", "--arm", "kortex://admin:admin@127.0.0.1:1", "--camera", "x", "--calib", "y",
                   "--jobs", "2", "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err
     assert code == 2 and "--jobs" in err and "Traceback" not in err
+
+
+def test_a_cell_runs_the_single_reach_only_when_a_controller_takes_its_pace(monkeypatch) -> None:
+    from types import SimpleNamespace
+
+    from neucf_hw.experiments import runner
+
+    trials = []
+
+    def fake_trial(world, scenario, setup, repeat, controller, **kwargs):
+        trials.append((controller, setup.has_cues))
+        return SimpleNamespace(operating_time_s=20.0)
+
+    monkeypatch.setattr(runner, "run_trial", fake_trial)
+    sc = load_builtin("switch_1")
+    for controllers in (("neucf", "polynomial"), ("neucf",)):
+        trials.clear()
+        kept = []
+        runner.run_cell(None, ExperimentPlan([sc], controllers=controllers), sc, sc.setups[0], 1, kept.append)
+        expected = [("neucf", True), ("neucf", False), ("polynomial", True)] if len(controllers) == 2 \
+            else [("neucf", True)]
+        assert trials == expected and len(kept) == len(controllers)
