@@ -170,6 +170,9 @@ class Rendered:
     marker_px: np.ndarray | None = None  # image of the marker's centre, when the scene has one
 
 
+_NOISE_BAND_ROWS = 128  # rows of a frame the noise is added to at a time (see Renderer._finish)
+
+
 def table_corners_cm(table_size_cm: tuple[float, float]) -> np.ndarray:
     w, h = table_size_cm
     return np.array([[0.0, 0.0], [w, 0.0], [w, h], [0.0, h]])
@@ -433,8 +436,11 @@ class Renderer:
             return
         h, w = self.camera.height, self.camera.width
         ox, oy, qx, qy = offsets
-        cv2.add(src, self._noise_pos[oy:oy + h, ox:ox + w], dst=dst)
-        cv2.subtract(dst, self._noise_neg[qy:qy + h, qx:qx + w], dst=dst)
+        for y0 in range(0, h, _NOISE_BAND_ROWS):  # band by band: the subtraction finds the sums in the cache
+            y1 = min(y0 + _NOISE_BAND_ROWS, h)
+            band = dst[y0:y1]
+            cv2.add(src[y0:y1], self._noise_pos[oy + y0:oy + y1, ox:ox + w], dst=band)
+            cv2.subtract(band, self._noise_neg[qy + y0:qy + y1, qx:qx + w], dst=band)
 
     def render(self, scene: Scene = Scene(), out: np.ndarray | None = None) -> Rendered:
         """One frame of ``scene``; its image is written into ``out`` (an HxWx3 uint8 array, e.g. a

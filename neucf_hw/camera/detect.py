@@ -59,6 +59,13 @@ class HsvRange:
 
 _OPENING = np.ones((3, 3), np.uint8)  # the masks' 3x3 opening
 
+
+def _coarse_interpolation(factor: int) -> int:
+    """The bilinear downscale by an integer ``factor``. For an odd factor each coarse pixel's
+    source point, ((x + 0.5) f - 0.5), is a pixel centre, so bilinear is the pixel itself: the
+    same image as INTER_NEAREST_EXACT, which reads a third of the rows and takes half the time."""
+    return cv2.INTER_NEAREST_EXACT if factor % 2 else cv2.INTER_LINEAR
+
 DEFAULT_COLORS: Mapping[BeaconKind, HsvRange] = {
     BeaconKind.TARGET: HsvRange((3, 110, 60), (24, 255, 255)),
     BeaconKind.STOP: HsvRange((38, 70, 40), (88, 255, 255)),
@@ -147,7 +154,7 @@ class BeaconDetector:
         cw, ch = self.coarse_size
         crop = image[y0:y0 + ch * f, x0:x0 + cw * f]
         # bilinear, not area averaging: 10x cheaper, and accuracy comes from the full-resolution refinement
-        return crop if f == 1 else cv2.resize(crop, (cw, ch), interpolation=cv2.INTER_LINEAR)
+        return crop if f == 1 else cv2.resize(crop, (cw, ch), interpolation=_coarse_interpolation(f))
 
     def detect(self, image: np.ndarray) -> list[Detection]:
         self._check(image)
@@ -193,7 +200,7 @@ class BeaconDetector:
         hsv = cv2.cvtColor(image[ya:yb, xa:xb], cv2.COLOR_BGR2HSV)
         m = rng.mask(hsv)
         m = cv2.morphologyEx(m, cv2.MORPH_OPEN, _OPENING)
-        n, labels, stats, cents = cv2.connectedComponentsWithStats(m, connectivity=8)
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8, ltype=cv2.CV_16U)  # a ball's ROI: few blobs
         if n <= 1:
             return None
         i = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))

@@ -17,7 +17,6 @@ from typing import Optional
 import numpy as np
 
 from ..datafile import write_atomic
-from .metrics import compute_record_metrics
 
 
 @dataclass
@@ -90,6 +89,8 @@ def record_of(result: TrialResult, trajectory_file: str) -> dict:
     rec = {"scenario": result.scenario, "setup": result.setup, "repeat": result.repeat,
            "controller": result.controller,
            "target_cm": list(result.target_cm) if result.target_cm is not None else None}
+    from .metrics import compute_record_metrics  # here: a worker that only runs trials never loads scipy.signal
+
     metrics = compute_record_metrics(tr.t, tr.x, tr.y, result.target_cm)
     rec.update(metrics)
     rec["error_norm_cm"] = metrics.get("error_cm")

@@ -112,3 +112,20 @@ def test_wrapping_hue_range_for_red():
     hsv = np.array([[[175, 200, 200], [3, 200, 200], [90, 200, 200]]], np.uint8)
     m = HsvRange((170, 100, 50), (10, 255, 255)).mask(hsv)
     assert m.tolist() == [[255, 255, 0]]
+
+
+@pytest.mark.parametrize("factor", [2, 3, 4, 5, 7])
+def test_the_coarse_image_is_the_bilinear_downscale_for_any_factor(factor) -> None:
+    """For odd factors the detector takes the nearest pixel: the same pixels as bilinear (whose
+    source points are then pixel centres), read faster."""
+    import cv2
+
+    from neucf_hw.camera.detect import _coarse_interpolation
+
+    rng = np.random.default_rng(factor)
+    for _ in range(10):
+        ch, cw = (int(v) for v in rng.integers(3, 120, 2))
+        image = rng.integers(0, 256, (ch * factor, cw * factor, 3), dtype=np.uint8)
+        bilinear = cv2.resize(image, (cw, ch), interpolation=cv2.INTER_LINEAR)
+        ours = cv2.resize(image, (cw, ch), interpolation=_coarse_interpolation(factor))
+        assert np.array_equal(ours, bilinear)
