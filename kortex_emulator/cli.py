@@ -66,6 +66,14 @@ def settle_gc() -> None:
     gc.freeze()
 
 
+def release_gc() -> None:
+    """Before exit, undo ``settle_gc``. The arm, frozen at start-up, sits in reference cycles that
+    no collection looks at while it is frozen, and holds its last motion generator: unfrozen, they
+    are collected at exit before Ruckig's module is torn down (else nanobind prints its objects as
+    leaks)."""
+    gc.unfreeze()
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=getattr(logging, args.log_level.upper(), logging.INFO),
@@ -93,6 +101,7 @@ def main(argv: list[str] | None = None) -> int:
     stop.wait()
     log.info("stopping")
     emulator.stop()
+    release_gc()
     return 0
 
 

@@ -85,3 +85,34 @@ def test_the_example_lab_setup_loads():
         assert "operator" in emu.core.users
     finally:
         emu.core.stop()
+
+
+def test_ctrl_c_after_a_streamed_motion_exits_without_noise():
+    """The arm is frozen with the start-up objects (settle_gc); the motion generator it holds at
+    the end kept Ruckig objects alive past interpreter exit, and nanobind printed them as leaks."""
+    from neucf_hw.experiments.world import EmulatorWorld
+
+    proc = _start("--port", "0", "--udp-port", "0", "--scene-port", "0", "--lockstep")
+    try:
+        lines, m = [], None
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and m is None:
+            lines.append(proc.stdout.readline())
+            m = re.search(r"serving (kortex://\S+), scene gRPC on (\S+);", lines[-1])
+        assert m, "".join(lines)
+        world = EmulatorWorld(m.group(1), m.group(2), camera_fps=15.0)
+        try:
+            for i in range(40):  # the position path: a stream of tracked references (twists)
+                world.arm.track(26.0 + 0.05 * i, 20.0, 2.0, 0.0)
+                world.wait(0.025)
+            world.arm.stop()
+            world.wait(0.5)
+        finally:
+            world.close()
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=20)
+        assert proc.returncode == 0, out
+        assert "leaked" not in out and "Traceback" not in out, out
+    finally:
+        if proc.poll() is None:
+            proc.kill()
