@@ -374,14 +374,13 @@ class EmulatorSource(FrameSource):
         memory). ``borrow``: a shared-memory frame's pixels are used in place, not copied (see
         ``Frame.lease``); for a reader that is done with them before the emulator renders
         ``frame_ring.SLOTS`` more frames, as a lockstep runner is."""
-        if msg.HasField("shared_memory") and borrow:
-            img, lease = self._shared_pixels(msg, borrow=True)
-            return Frame(img.reshape(msg.height, msg.width, 3), float(msg.time_s), int(msg.index), lease)
+        lease = None
         if msg.HasField("shared_memory"):
-            img = self._shared_pixels(msg)[0].reshape(msg.height, msg.width, 3)
+            img, lease = self._shared_pixels(msg, borrow)
+            img = img.reshape(msg.height, msg.width, 3)
         else:
             img = decode_camera_frame(msg.width, msg.height, msg.encoding, msg.data)
-        return Frame(img, float(msg.time_s), int(msg.index))
+        return Frame(img, float(msg.time_s), int(msg.index), lease)
 
     def discard_queued(self) -> None:
         """In stream mode, end the stream (its frames may have queued in transit); the next read

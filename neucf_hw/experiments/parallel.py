@@ -31,7 +31,7 @@ from typing import Callable, Iterator, Optional
 from ..neucf import NeuCFParams
 from .records import ResultsStore, TrialResult
 from .runner import ExperimentPlan, run_cell
-from .scenarios import Scenario
+from .scenarios import Scenario, Setup
 
 log = logging.getLogger(__name__)
 
@@ -63,6 +63,16 @@ class CellTask:
     param_set: int = 0  # a sweep's parameter set (1, 2, ...); 0: the plan's own parameters
 
     @property
+    def setup_spec(self) -> Setup:
+        """The scenario's setup this cell runs (``setup`` is its name)."""
+        return next(su for su in self.scenario.setups if su.name == self.setup)
+
+    @property
+    def plan(self) -> ExperimentPlan:
+        """The one-cell plan this cell runs."""
+        return ExperimentPlan([self.scenario], controllers=self.controllers)
+
+    @property
     def label(self) -> str:
         where = f"{self.scenario.name}/{self.setup} r{self.repeat}"
         return f"set {self.param_set} {where}" if self.param_set else where
@@ -78,10 +88,8 @@ def run_task(task: CellTask, on_result: Callable[[TrialResult], None]) -> None:
     """One cell on a fresh embedded emulator."""
     from .embedded import embedded_world
 
-    setup = next(su for su in task.scenario.setups if su.name == task.setup)
-    plan = ExperimentPlan([task.scenario], controllers=task.controllers)
     with embedded_world() as world:
-        run_cell(world, plan, task.scenario, setup, task.repeat, on_result, task.params)
+        run_cell(world, task.plan, task.scenario, task.setup_spec, task.repeat, on_result, task.params)
 
 
 class _Stopped(BaseException):
@@ -351,10 +359,7 @@ def longest_first(tasks: list[CellTask]) -> list[CellTask]:
     then the plan's order. Cells with cues run a third, unrecorded trial, and the built-in set
     lists them last: left there, one of them ran alone at the end while the other workers idled.
     The output keeps the plan's order (``PlanOrder``); a cell's numbers do not depend on when it ran."""
-    def trials(task: CellTask) -> int:
-        setup = next(su for su in task.scenario.setups if su.name == task.setup)
-        return ExperimentPlan([task.scenario], controllers=task.controllers).cell_trials(setup)
-    return sorted(tasks, key=lambda t: (-trials(t), t.index))
+    return sorted(tasks, key=lambda t: (-t.plan.cell_trials(t.setup_spec), t.index))
 
 
 def _run_cells(tasks: list[CellTask], jobs: int, order: PlanOrder, progress, check: Callable[[], None]) -> None:

@@ -196,10 +196,15 @@ class ExperimentPlan:
     def trials(self) -> int:
         return len(self.cells()) * len(self.controllers)
 
+    @property
+    def paced(self) -> bool:
+        """Whether other controllers follow the first, which then sets their pace (``run_cell``)."""
+        return len(self.controllers) > 1
+
     def cell_trials(self, setup: Setup) -> int:
         """The trials one cell of ``setup`` runs: every controller, and the pace setter's unrecorded
-        single reach where the setup has cues (``run_cell``)."""
-        return len(self.controllers) + (1 if setup.has_cues and len(self.controllers) > 1 else 0)
+        single reach where the setup has cues and others take its pace (``run_cell``)."""
+        return len(self.controllers) + (1 if setup.has_cues and self.paced else 0)
 
     def cells(self) -> list[tuple[Scenario, Setup, int]]:
         """(scenario, setup, repeat) in the order they run."""
@@ -230,7 +235,7 @@ def run_cell(world: World, plan: ExperimentPlan, scenario: Scenario, setup: Setu
     for i, controller in enumerate(plan.controllers):
         result = run_trial(world, scenario, setup, repeat, controller, seed=seed, neucf_params=neucf_params,
                            pace=pace, observer=observer)
-        if i == 0 and len(plan.controllers) > 1:  # the pace for the others (none follow: no single reach)
+        if i == 0 and plan.paced:  # the pace for the others (none follow: no single reach)
             total = result.operating_time_s
             single = (_single_reach_time(world, scenario, setup, repeat, controller, seed, plan.command, neucf_params,
                                          observer) if setup.has_cues else total) or total
