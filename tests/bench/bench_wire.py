@@ -15,18 +15,26 @@ Prints:
    the clients take turns over ``--rounds`` rounds, so drifting machine load hits all alike;
 3. the ratios ours / official (below 1: ours is faster), and minimal / official (about the best
    ratio any client could reach against this server without spinning);
+   sections 2 and 3 run twice where the kernel lets this process (root) hold a PM QoS request for
+   0 us of CPU wake-up latency (``/dev/cpu_dma_latency``, what cyclictest and tuned's
+   latency-performance profile hold on real-time hosts): once as the host is, once with the
+   request held. On an idle VM a process woken from sleep costs tens of microseconds (the bare
+   echo's floor is then 0.4 of the official client's time); with the request held idle CPUs poll
+   instead, and the ratios show the clients' own costs (``--host`` picks one);
 4. where our client's time goes: the top lines of a cProfile of its calling thread, which now
    does all the client's work (the reading too).
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import cProfile
 import json
 import os
 import pstats
 import socket
 import statistics
+import struct
 import subprocess
 import sys
 import tempfile
@@ -45,6 +53,8 @@ from wire_server import ARM_STATE, CREATE_SESSION, GET_ARM_STATE, KEEP_ALIVE, Wi
 
 SPIN_S = 250e-6
 KINDS = ("tcp", "udp")
+PM_QOS = "/dev/cpu_dma_latency"  # the kernel's CPU wake-up latency request (microseconds, int32)
+HOSTS = {"as-is": "the host as it is", "low-latency": f"a 0 us wake-up latency request held on {PM_QOS}"}
 
 # The official client's side, written to a temp dir at run time and run by KORTEX_API_PYTHON.
 OFFICIAL_SCRIPT = r'''
@@ -245,6 +255,30 @@ def echo_process(port: int, calls: int, warmup: int) -> dict:
 
 
 # --------------------------------------------------------------- orchestration
+@contextlib.contextmanager
+def host_latency(host: str):
+    """For ``low-latency``, hold a PM QoS request for 0 us of wake-up latency while the block runs
+    (the kernel keeps idle CPUs polling until the file is closed)."""
+    if host != "low-latency":
+        yield
+        return
+    fd = os.open(PM_QOS, os.O_WRONLY)
+    try:
+        os.write(fd, struct.pack("i", 0))
+        yield
+    finally:
+        os.close(fd)
+
+
+def hosts_to_run(choice: str) -> list[str]:
+    can_hold = os.access(PM_QOS, os.W_OK)
+    if choice == "both":
+        return list(HOSTS) if can_hold else ["as-is"]
+    if choice == "low-latency" and not can_hold:
+        raise SystemExit(f"bench_wire: cannot write {PM_QOS} (needs root): no low-latency host here")
+    return [choice]
+
+
 def run_json(cmd: list[str], env: dict | None = None) -> dict:
     proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=900)
     if proc.returncode != 0:
@@ -287,7 +321,8 @@ def official_setup(tmp: Path) -> tuple[Path, dict] | str:
     return script, dict(os.environ, PYTHONPATH=api_path)
 
 
-def run_rounds(ws: WireServer, echo: EchoServer, args: argparse.Namespace, tmp: Path) -> tuple[dict, dict]:
+def run_rounds(ws: WireServer, echo: EchoServer, args: argparse.Namespace, tmp: Path,
+               profile: bool) -> tuple[dict, dict]:
     """Each client in its own process, taking turns; returns latencies per row and extras."""
     official = official_setup(tmp)
     n, warm = max(1, args.calls // args.rounds), args.warmup
@@ -313,7 +348,8 @@ def run_rounds(ws: WireServer, echo: EchoServer, args: argparse.Namespace, tmp: 
                     rows.setdefault(f"{name} {kind}", []).extend(data[kind])
             extras["errors"] = data.get("errors") or extras.get("errors")
             extras["protobuf"] = data.get("protobuf") or extras.get("protobuf")
-    extras["profile"] = run_json(client_cmd("ours", *ports, 10, warm, 0.0, args.profile_calls), None)["profile"]
+    if profile:
+        extras["profile"] = run_json(client_cmd("ours", *ports, 10, warm, 0.0, args.profile_calls), None)["profile"]
     return rows, extras
 
 
@@ -332,8 +368,8 @@ def client_main(mode: str, rest: list[str]) -> int:
     return 0
 
 
-def print_ratios(stats: dict[str, dict[str, float]], extras: dict) -> None:
-    print("\n3. ratios, each client in its own process (below 1: faster than the official client)")
+def print_ratios(stats: dict[str, dict[str, float]], extras: dict, host: str) -> None:
+    print(f"\n3. ratios, each client in its own process (below 1: faster than the official client), {HOSTS[host]}")
     for name in ("ours", "ours, spin 250 us", "minimal client"):
         for kind in KINDS:
             o, r = stats.get(f"{name} {kind}"), stats.get(f"official {kind}")
@@ -352,6 +388,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--warmup", type=int, default=200)
     ap.add_argument("--codec-frames", type=int, default=50000)
     ap.add_argument("--profile-calls", type=int, default=2000)
+    ap.add_argument("--host", choices=("both", *HOSTS), default="both",
+                    help=f"round trips on the host as it is, with a wake-up latency request held on {PM_QOS}, or "
+                         "both where it is writable (default)")
     ap.add_argument("--client", nargs="+", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.client:
@@ -370,27 +409,37 @@ def main(argv: list[str] | None = None) -> int:
         unit = "RPCs" if label.startswith("one RPC") else "frames"
         print(f"   {label:<32s} {rate:>10,.0f} {unit}/s  ({1e6 / rate:.1f} us each)")
 
-    print(f"\n2. round trip of Base.GetArmState, {args.calls} calls in {args.rounds} rounds after {args.warmup} "
-          "warm-up each (microseconds)")
+    hosts = hosts_to_run(args.host)
+    if args.host == "both" and hosts == ["as-is"]:
+        print(f"   ({PM_QOS} is not writable here: the round trips run on the host as it is only)")
     echo = EchoServer()
     with WireServer() as ws, tempfile.TemporaryDirectory() as tmp:
-        rows = {f"ours {kind}, in the server's process": bench_in_process(ws, kind, args.calls, args.warmup)
-                for kind in KINDS}
-        more, extras = run_rounds(ws, echo, args, Path(tmp))
-        rows.update(more)
-    stats = {name: summary(lat) for name, lat in rows.items()}
+        for number, host in enumerate(hosts):
+            with host_latency(host):
+                rows = {f"ours {kind}, in the server's process": bench_in_process(ws, kind, args.calls, args.warmup)
+                        for kind in KINDS}
+                more, extras = run_rounds(ws, echo, args, Path(tmp), profile=number == 0)
+            rows.update(more)
+            print_round_trips(args, host, {name: summary(lat) for name, lat in rows.items()}, extras)
+            if number == 0:
+                profile = extras["profile"]
+    print(f"\n4. profile of our client's calling thread, TCP, {args.profile_calls} calls, {HOSTS[hosts[0]]} "
+          "(cProfile adds its own cost; poll/recv = waiting for the server)")
+    for line in profile:
+        print(f"   {line}")
+    return 0
+
+
+def print_round_trips(args: argparse.Namespace, host: str, stats: dict[str, dict[str, float]], extras: dict) -> None:
+    print(f"\n2. round trip of Base.GetArmState, {args.calls} calls in {args.rounds} rounds after {args.warmup} "
+          f"warm-up each (microseconds), {HOSTS[host]}")
     print(f"   {'client':<38s} {'p50':>8s} {'p99':>8s} {'mean':>8s}")
     for name, s in stats.items():
         print(f"   {name:<38s} {s['p50']:8.1f} {s['p99']:8.1f} {s['mean']:8.1f}")
     if extras["official"]:
         print(f"\n3. official client: {extras['official']}")
     else:
-        print_ratios(stats, extras)
-    print(f"\n4. profile of our client's calling thread, TCP, {args.profile_calls} calls (cProfile adds its own cost;"
-          " poll/recv = waiting for the server)")
-    for line in extras["profile"]:
-        print(f"   {line}")
-    return 0
+        print_ratios(stats, extras, host)
 
 
 if __name__ == "__main__":
