@@ -21,6 +21,7 @@ import os
 import pickle
 import queue
 import signal
+import sys
 import threading
 import time
 from collections import Counter, deque
@@ -96,8 +97,30 @@ class _Stopped(BaseException):
     """SIGTERM from the parent: leave the cell, stopping the arm and the emulator on the way out."""
 
 
+_REDELIVER_S = 0.01
+
+
 def _on_sigterm(signum, frame) -> None:
     raise _Stopped()
+
+
+def _unraisable(info) -> None:
+    """``sys.unraisablehook`` of a worker. Python cannot raise where the SIGTERM may land (a weakref
+    callback, a ``__del__``): it prints "Exception ignored" with a traceback and carries on, and the
+    stop would be lost. Deliver it again a moment later instead, quietly; other reports as usual."""
+    if info.exc_type is not None and issubclass(info.exc_type, _Stopped):
+        timer = threading.Timer(_REDELIVER_S, signal.raise_signal, (signal.SIGTERM,))
+        timer.daemon = True
+        timer.start()
+        return
+    sys.__unraisablehook__(info)
+
+
+def _stop_on_sigterm() -> None:
+    """A worker leaves its cell on SIGTERM (the parent's stop), never on SIGINT (the parent decides)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _on_sigterm)
+    sys.unraisablehook = _unraisable
 
 
 def _portable(exc: BaseException) -> BaseException:
@@ -111,8 +134,7 @@ def _portable(exc: BaseException) -> BaseException:
 
 def _worker_main(worker_id: int, inbox, outbox, log_level: int) -> None:
     """A worker process: cells from ``inbox`` until None; runs, logs and errors to ``outbox``."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides; it stops us with SIGTERM
-    signal.signal(signal.SIGTERM, _on_sigterm)
+    _stop_on_sigterm()
     root = logging.getLogger()
     root.handlers[:] = [logging.handlers.QueueHandler(outbox)]
     root.setLevel(log_level)
