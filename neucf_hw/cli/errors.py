@@ -2,9 +2,12 @@
 (``--log-level DEBUG`` logs it)."""
 from __future__ import annotations
 
+import _thread
 import logging
 import sys
 from typing import Callable
+
+from ..kortex import interrupts
 
 log = logging.getLogger("neucf_hw.cli")
 
@@ -47,6 +50,8 @@ def _say(message: str) -> None:
 
 def guarded(run: Callable[[], int]) -> int:
     """Run a command; turn what it raises into a line and an exit code."""
+    previous_hook = sys.unraisablehook  # a Ctrl-C Python had to drop is raised again, not lost
+    sys.unraisablehook = interrupts.redelivering(KeyboardInterrupt, _thread.interrupt_main, previous_hook)
     try:
         return run()
     except CliError as exc:
@@ -63,3 +68,5 @@ def guarded(run: Callable[[], int]) -> int:
             text = f"the emulator's scene service did not answer: {exc.details()}"
         _say(text)
         return code
+    finally:
+        sys.unraisablehook = previous_hook

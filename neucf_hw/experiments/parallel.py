@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterator, Optional
 
+from ..kortex import interrupts
 from ..neucf import NeuCFParams
 from .records import ResultsStore, TrialResult
 from .runner import ExperimentPlan, run_cell
@@ -97,30 +98,20 @@ class _Stopped(BaseException):
     """SIGTERM from the parent: leave the cell, stopping the arm and the emulator on the way out."""
 
 
-_REDELIVER_S = 0.01
-
-
 def _on_sigterm(signum, frame) -> None:
     raise _Stopped()
 
 
-def _unraisable(info) -> None:
-    """``sys.unraisablehook`` of a worker. Python cannot raise where the SIGTERM may land (a weakref
-    callback, a ``__del__``): it prints "Exception ignored" with a traceback and carries on, and the
-    stop would be lost. Deliver it again a moment later instead, quietly; other reports as usual."""
-    if info.exc_type is not None and issubclass(info.exc_type, _Stopped):
-        timer = threading.Timer(_REDELIVER_S, signal.raise_signal, (signal.SIGTERM,))
-        timer.daemon = True
-        timer.start()
-        return
-    sys.__unraisablehook__(info)
+def _raise_sigterm() -> None:
+    signal.raise_signal(signal.SIGTERM)
 
 
 def _stop_on_sigterm() -> None:
     """A worker leaves its cell on SIGTERM (the parent's stop), never on SIGINT (the parent decides)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _on_sigterm)
-    sys.unraisablehook = _unraisable
+    # a stop that lands where Python cannot raise (a weakref callback) is delivered again, not lost
+    sys.unraisablehook = interrupts.redelivering(_Stopped, _raise_sigterm, sys.unraisablehook)
 
 
 def _portable(exc: BaseException) -> BaseException:

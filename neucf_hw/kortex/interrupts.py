@@ -16,8 +16,10 @@ from __future__ import annotations
 
 import signal
 import threading
+from typing import Callable
 
 SLICE_S = 0.05  # how long a held wait sleeps before it looks for a Ctrl-C again
+REDELIVER_S = 0.01  # how soon a signal's exception that Python had to drop is delivered again
 _MAIN = threading.main_thread().ident
 _get_ident = threading.get_ident
 
@@ -77,3 +79,21 @@ def check() -> None:
     if _state.noted and _get_ident() == _MAIN:
         _state.noted = False
         raise KeyboardInterrupt
+
+
+def redelivering(kind: type[BaseException], deliver: Callable[[], None], previous: Callable) -> Callable:
+    """A ``sys.unraisablehook`` for a program whose signal handler raises ``kind``.
+
+    Where the signal lands in a weakref callback or a ``__del__``, Python cannot raise: it prints
+    "Exception ignored" with a traceback and carries on, and the Ctrl-C or stop is lost. This hook
+    calls ``deliver`` (which signals again) a moment later instead, quietly; other reports go to
+    ``previous``.
+    """
+    def hook(info) -> None:
+        if info.exc_type is not None and issubclass(info.exc_type, kind):
+            timer = threading.Timer(REDELIVER_S, deliver)
+            timer.daemon = True
+            timer.start()
+            return
+        previous(info)
+    return hook
