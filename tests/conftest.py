@@ -2,6 +2,9 @@
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -24,3 +27,40 @@ def shared() -> Path:
     if path is None:
         pytest.skip("../shared reference material is not present")
     return path
+
+
+# The start of a script in which a signal lands where Python cannot raise: a slow weakref callback.
+_SLOW_WEAKREF_CALLBACK = """
+import sys, time, weakref
+
+class Thing:
+    pass
+
+def slow_callback(ref):
+    print("in the callback", flush=True)
+    time.sleep(3.0)
+
+def run_into_the_callback():
+    thing = Thing()
+    ref = weakref.ref(thing, slow_callback)
+    del thing  # the callback runs here; the signal lands in it
+    end = time.monotonic() + 10
+    while time.monotonic() < end:
+        time.sleep(0.01)
+"""
+
+
+@pytest.fixture
+def signal_in_a_callback():
+    """``run(script, signum)``: runs the script after a prelude whose ``run_into_the_callback()``
+    sits 3 s in a weakref callback, sends ``signum`` then; returns (exit code, stdout, stderr, s
+    from the signal to the end)."""
+    def run(script: str, signum: int) -> tuple[int, str, str, float]:
+        proc = subprocess.Popen([sys.executable, "-c", _SLOW_WEAKREF_CALLBACK + script], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True, cwd=REPO)
+        assert proc.stdout.readline().strip() == "in the callback", proc.communicate()
+        t0 = time.monotonic()
+        proc.send_signal(signum)
+        out, err = proc.communicate(timeout=30)
+        return proc.returncode, out, err, time.monotonic() - t0
+    return run

@@ -179,37 +179,10 @@ def test_ctrl_c_keeps_completed_runs(tmp_path) -> None:
 
 # A Ctrl-C that lands in a weakref callback, where Python cannot raise: without the CLI's hook Python
 # printed "Exception ignored ... Traceback" there and the command ran on as if nothing had happened.
-_CTRL_C_IN_A_CALLBACK = """
-import sys, time, weakref
-from neucf_hw.cli.errors import guarded
-
-class Thing:
-    pass
-
-def slow_callback(ref):
-    print("in the callback", flush=True)
-    time.sleep(3.0)
-
-def command():
-    thing = Thing()
-    ref = weakref.ref(thing, slow_callback)
-    del thing  # the callback runs here; the Ctrl-C lands in it
-    end = time.monotonic() + 10
-    while time.monotonic() < end:
-        time.sleep(0.01)
-    print("not interrupted", flush=True)
-    return 0
-
-sys.exit(guarded(command))
-"""
-
-
-def test_a_ctrl_c_that_lands_where_python_cannot_raise_still_interrupts_quietly() -> None:
-    proc = subprocess.Popen([sys.executable, "-c", _CTRL_C_IN_A_CALLBACK], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, cwd=REPO)
-    assert proc.stdout.readline().strip() == "in the callback"
-    t0 = time.monotonic()
-    proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=30)
-    assert proc.returncode == 130 and out == "" and err.strip() == "neucf: interrupted", (out, err)
-    assert time.monotonic() - t0 < 3.0
+def test_a_ctrl_c_that_lands_where_python_cannot_raise_still_interrupts_quietly(signal_in_a_callback) -> None:
+    code, out, err, seconds = signal_in_a_callback(
+        "from neucf_hw.cli.errors import guarded\n"
+        "def command():\n    run_into_the_callback()\n    print('not interrupted')\n    return 0\n"
+        "sys.exit(guarded(command))\n", signal.SIGINT)
+    assert code == 130 and out == "" and err.strip() == "neucf: interrupted", (out, err)
+    assert seconds < 3.0  # the callback's sleep ends at the signal; the command does not run on

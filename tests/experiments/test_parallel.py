@@ -128,40 +128,13 @@ def test_ctrl_c_stops_every_worker_and_keeps_the_completed_runs(tmp_path) -> Non
 
 # A worker whose stop (SIGTERM) lands in a weakref callback, where Python cannot raise: before the
 # fix it printed "Exception ignored ... Traceback" and ran on until the parent killed it.
-_STOP_IN_A_CALLBACK = """
-import sys, time, weakref
-from neucf_hw.experiments import parallel
-parallel._stop_on_sigterm()
-
-class Thing:
-    pass
-
-def slow_callback(ref):
-    print("in the callback", flush=True)
-    time.sleep(3.0)
-
-try:
-    thing = Thing()
-    ref = weakref.ref(thing, slow_callback)
-    del thing  # the callback runs here; the stop lands in it
-    end = time.monotonic() + 10
-    while time.monotonic() < end:
-        time.sleep(0.01)
-    print("not stopped", flush=True)
-except parallel._Stopped:
-    print("stopped", flush=True)
-"""
-
-
-def test_a_stop_that_lands_where_python_cannot_raise_is_delivered_again_quietly() -> None:
-    proc = subprocess.Popen([sys.executable, "-c", _STOP_IN_A_CALLBACK], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, cwd=REPO)
-    assert proc.stdout.readline().strip() == "in the callback"
-    t0 = time.monotonic()
-    proc.send_signal(signal.SIGTERM)
-    out, err = proc.communicate(timeout=30)
-    assert out.strip() == "stopped", (out, err)
-    assert time.monotonic() - t0 < 3.0  # the callback's sleep ends at the signal; the loop does not run on
+def test_a_stop_that_lands_where_python_cannot_raise_is_delivered_again_quietly(signal_in_a_callback) -> None:
+    code, out, err, seconds = signal_in_a_callback(
+        "from neucf_hw.experiments import parallel\nparallel._stop_on_sigterm()\n"
+        "try:\n    run_into_the_callback()\n    print('not stopped')\n"
+        "except parallel._Stopped:\n    print('stopped')\n", signal.SIGTERM)
+    assert out.strip() == "stopped" and code == 0, (out, err)
+    assert seconds < 3.0  # the callback's sleep ends at the signal; the loop does not run on
     assert "Traceback" not in err and "Exception ignored" not in err, err
 
 
