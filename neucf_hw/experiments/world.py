@@ -139,13 +139,32 @@ class EmulatorWorld(World):
             self._channel.close()
 
 
-def on_world_clock(states: list[BeaconState], frame_t: float, now: float) -> list[BeaconState]:
+class CameraClock:
     """Beacon states with ``last_seen`` moved from the camera's clock (a V4L2 source stamps frames
     with time.monotonic(), the emulator's camera with its own clock, which drops lag under load)
     to the world's, taking the newest frame as seen at ``now``: the staleness of what the camera
-    saw is then judged on one clock."""
-    offset = now - frame_t
-    return [replace(b, last_seen=b.last_seen + offset) for b in states]
+    saw is then judged on one clock.
+
+    A detection keeps the world time it got with the frame it was made in. Moved again by each
+    later frame's offset, the last sighting of a beacon no longer seen would shift by the jitter of
+    those frames' arrival, and a beacon dropped as removed would look seen again (``BeaconView``):
+    the arm then reached for a removed ball once it came over its place."""
+
+    def __init__(self) -> None:
+        self._seen: dict[int, tuple[float, float]] = {}  # id -> (last_seen, camera clock; world clock)
+
+    def __call__(self, states: list[BeaconState], frame_t: float, now: float) -> list[BeaconState]:
+        offset = now - frame_t
+        seen: dict[int, tuple[float, float]] = {}
+        out = []
+        for b in states:
+            camera_t, world_t = self._seen.get(b.id, (None, 0.0))
+            if camera_t != b.last_seen:
+                world_t = b.last_seen + offset
+            seen[b.id] = (b.last_seen, world_t)
+            out.append(replace(b, last_seen=world_t))
+        self._seen = seen
+        return out
 
 
 class LabWorld(World):
@@ -174,6 +193,7 @@ class LabWorld(World):
         self._t0 = time.monotonic()
         self._tick: Optional[float] = None
         self._states: list[BeaconState] = []
+        self._clock = CameraClock()
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self.camera_error: Optional[BaseException] = None
@@ -191,8 +211,8 @@ class LabWorld(World):
             if obs is None:
                 time.sleep(0.005)
                 continue
-            states = on_world_clock(obs.beacons, obs.frame.t, self.now())
             with self._lock:
+                states = self._clock(obs.beacons, obs.frame.t, self.now())
                 self._states = states
                 self.last_frame = obs.frame
 
@@ -217,6 +237,7 @@ class LabWorld(World):
         self._tick = None
         with self._lock:
             self.pipeline = self._pipeline_cls(self.calib, self.source)
+            self._clock = CameraClock()  # the new pipeline's tracks start their ids again
             self._states = []
 
     def apply(self, event: BeaconEvent) -> None:

@@ -2,14 +2,13 @@
 on its own thread, a fixed-rate 40 Hz loop), against the emulator in real time standing in for the
 lab, with a CPU hog running beside it. Every run ends within 1 cm of its target (stop: halted),
 the tool stays below 12 cm/s at the fast pace (scaled with the pace), and no command points away
-from the target while it holds a reached target. The five scenarios on the twist path (and on the
-position path with NEUCF_REALTIME_POSITION=1), and six static_1 runs on the twist path, at the fast
+from the target while it holds a reached target. The five scenarios on the twist path and on the
+position path, and six static_1 runs on the twist path, at the fast
 pace, where the reversal was found (at the paper's pace a real-time run lasts
 up to 36 s, and under the hog the emulator drops physics lag)."""
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import replace
 import subprocess
 import sys
@@ -126,9 +125,11 @@ def check_run(result, params: NeuCFParams, command: str = "twist") -> dict:
     return rec
 
 
-# the position path under the hog is opt-in: one CI run of its switch_1 did not reach the new target
-# (two other runs of all five ended 0.04-0.27 cm from their targets); README, "The real-time suite"
-COMMANDS = ["twist"] + (["position"] if os.environ.get("NEUCF_REALTIME_POSITION") == "1" else [])
+# both command paths: the twist path and the position path (the paper's, the lab's default). The
+# position path's switch_1 used to reach for the removed ball now and then: its last sighting,
+# moved to the world's clock by each new frame's jittering delay, looked "seen again" once dropped,
+# and the arm, coming over its place, then held it as hidden (world.CameraClock)
+COMMANDS = ["twist", "position"]
 
 
 @pytest.mark.parametrize("command", COMMANDS)
