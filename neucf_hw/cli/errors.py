@@ -50,8 +50,14 @@ def _say(message: str) -> None:
 
 def guarded(run: Callable[[], int]) -> int:
     """Run a command; turn what it raises into a line and an exit code."""
+    running = True
+
+    def interrupt_again() -> None:  # not once the command is over: it would land outside this guard
+        if running:
+            _thread.interrupt_main()
+
     previous_hook = sys.unraisablehook  # a Ctrl-C Python had to drop is raised again, not lost
-    sys.unraisablehook = interrupts.redelivering(KeyboardInterrupt, _thread.interrupt_main, previous_hook)
+    sys.unraisablehook = interrupts.redelivering(KeyboardInterrupt, interrupt_again, previous_hook)
     try:
         return run()
     except CliError as exc:
@@ -69,4 +75,5 @@ def guarded(run: Callable[[], int]) -> int:
         _say(text)
         return code
     finally:
+        running = False
         sys.unraisablehook = previous_hook
