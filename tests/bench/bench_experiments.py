@@ -4,7 +4,8 @@
 time per control period), then profiled (cProfile of the runner's thread, and of the embedded
 emulator's threads where they serve the lockstep exchange and the Kortex requests: they share the
 process), then the whole set with --jobs 1 and with --jobs 2, in one run, with simulated seconds
-per wall second for each and whether their tables are the same byte for byte.
+per wall second for each, the CPU time of all its processes per emulated second (how fast the
+host itself was: it changes from day to day), and whether their tables are the same byte for byte.
 
     python tests/bench/bench_experiments.py [--repeats 3] [--scenario a,b] [--jobs 1,2] [--profile-only]
 
@@ -18,6 +19,7 @@ import io
 import json
 import os
 import pstats
+import resource
 import statistics
 import sys
 import tempfile
@@ -165,16 +167,34 @@ def profile(scenario: str = "switch_1", setup: str = "A") -> None:
         _top(emulator, 12)
 
 
-def run_set(scenario: str, repeats: int, jobs: int, out: Path) -> tuple[float, list[dict]]:
+def cpu_seconds() -> float:
+    """User + system CPU time of this process and of its children that have ended (the workers)."""
+    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def cpu_model() -> str:
+    """The CPU's name, as the kernel reports it (the host's speed differs from day to day)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return "unknown CPU"
+
+
+def run_set(scenario: str, repeats: int, jobs: int, out: Path) -> tuple[float, float, list[dict]]:
+    """(wall s, CPU s of every process, records) of one `neucf experiments` run."""
     from neucf_hw.cli.main import main as neucf
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), cpu_seconds()
     rc = neucf(["experiments", "--scenario", scenario, "--repeats", str(repeats), "--out", str(out), "--force",
                 "--no-progress", "--plots", "none", "--jobs", str(jobs)])
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, cpu_seconds() - c0
     if rc != 0:
         raise SystemExit(f"neucf experiments --jobs {jobs} failed with exit code {rc}")
-    return wall, json.loads((out / "results.json").read_text())
+    return wall, cpu, json.loads((out / "results.json").read_text())
 
 
 def main() -> int:
@@ -184,8 +204,9 @@ def main() -> int:
     ap.add_argument("--jobs", default="1,2", help="comma-separated worker counts to time")
     ap.add_argument("--profile-only", action="store_true")
     args = ap.parse_args()
-    print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at the start "
-          f"(shared with other agents: wall times are noisy, compare within this run)")
+    print(f"machine: {os.cpu_count()} cores ({cpu_model()}), load average {os.getloadavg()[0]:.1f} at the start "
+          f"(shared with other agents: wall times are noisy, compare within this run; the CPU time per emulated "
+          f"second below shows how fast the host itself was)")
     profile()
     if args.profile_only:
         return 0
@@ -194,14 +215,15 @@ def main() -> int:
     for jobs in (int(j) for j in args.jobs.split(",")):
         out = base / f"jobs{jobs}"
         load0 = os.getloadavg()[0]
-        wall, records = run_set(args.scenario, args.repeats, jobs, out)
+        wall, cpu, records = run_set(args.scenario, args.repeats, jobs, out)
         emulated = sum(r["duration_s"] for r in records)
         rates[jobs] = emulated / wall
         tables[jobs] = b"".join((out / f).read_bytes() for f in ("tables.md", "tables.csv", "tables.json"))
         per_run = statistics.median(r["wall_s"] for r in records)
         print(f"== --jobs {jobs}: {len(records)} runs, {emulated:.0f} s emulated in {wall:.1f} s wall "
               f"({wall / 60:.2f} min, start-up and report included) = {rates[jobs]:.1f} simulated s per wall s; "
-              f"median run {per_run:.2f} s wall; load average {load0:.1f} -> {os.getloadavg()[0]:.1f}")
+              f"median run {per_run:.2f} s wall; CPU of all processes {cpu:.0f} s "
+              f"({1e3 * cpu / emulated:.0f} ms per emulated s); load average {load0:.1f} -> {os.getloadavg()[0]:.1f}")
     if len(rates) > 1:
         first, *rest = sorted(rates)
         for jobs in rest:
