@@ -19,7 +19,6 @@ import io
 import json
 import os
 import pstats
-import resource
 import statistics
 import sys
 import tempfile
@@ -169,8 +168,8 @@ def profile(scenario: str = "switch_1", setup: str = "A") -> None:
 
 def cpu_seconds() -> float:
     """User + system CPU time of this process and of its children that have ended (the workers)."""
-    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
-    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
 
 
 def cpu_model() -> str:
