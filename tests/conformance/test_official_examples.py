@@ -6,24 +6,25 @@ protobuf 3.20 and ``deprecated``, so it runs in a subprocess under KORTEX_API_PY
 KORTEX_EXAMPLES is Kinova's ``api_python/examples`` folder (default: ``kortex_examples`` or
 ``api_python/examples`` beside KORTEX_API_PATH).
 
-Each test starts a fresh emulator in this process, in real time on free loopback ports; the
-examples hard-code TCP 10000 and UDP 10001, which ``kortex_bootstrap.py`` redirects. The motion and
-gripper examples take as long as their motions on the arm (about 3 minutes in all). 107 reads keys
-from a terminal: it runs under a pseudo-terminal that types them.
+Each example runs against a fresh emulator of its own in this process, in real time on free
+loopback ports; the examples hard-code TCP 10000 and UDP 10001, which ``kortex_bootstrap.py``
+redirects. The motion and gripper examples take as long as their motions on the arm (about 3
+minutes one after another), and mostly wait: they run four at a time, the longest first. 107
+reads keys from a terminal: it runs under a pseudo-terminal that types them.
 """
 from __future__ import annotations
 
 import json
-import logging
 import os
 import pty
 import select
 import subprocess
 import sys
 import time
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Optional
+from typing import Callable, Iterator, Optional
 
 import numpy as np
 import pytest
@@ -41,6 +42,8 @@ pytestmark = pytest.mark.official_client
 ERROR_PROTOCOL_SERVER = 1
 INVALID_PASSWORD = 15
 USER_NOT_FOUND = 16
+
+CONCURRENT_EXAMPLES = 4  # examples running at once, each on its own emulator
 
 
 @dataclass(frozen=True)
@@ -96,12 +99,21 @@ def official() -> Official:
     return found
 
 
-@pytest.fixture
-def emulator(caplog):
-    caplog.set_level(logging.INFO, logger="kortex_emulator.sessions")
+def start_emulator() -> tuple[Emulator, list[str]]:
+    """A fresh real-time emulator on free loopback ports, and the list it will fill with the reason
+    for every session it closes."""
     emu = Emulator(loopback_config(lockstep=False, port=0, udp_port=0, scene_port=None)).start()
+    closed: list[str] = []
+    notify = emu.core.sessions.on_session_closed
+    emu.core.sessions.on_session_closed = lambda session, why: (closed.append(why), notify(session, why))
+    return emu, closed
+
+
+@pytest.fixture
+def emulator() -> Iterator[tuple[Emulator, list[str]]]:
+    emu, closed = start_emulator()
     try:
-        yield emu
+        yield emu, closed
     finally:
         emu.stop()
 
@@ -242,15 +254,65 @@ def _gripper_at(emu: Emulator, position: float) -> None:
     assert not state.moving and abs(state.position - position) <= 0.01, state
 
 
+@dataclass
+class ExampleRun:
+    """What one example did against its own emulator (the checks that need the emulator ran at once)."""
+
+    result: subprocess.CompletedProcess
+    closed: list[str]  # the reasons the emulator gave for every session it closed
+    sessions_left: int
+    timed_out: bool = False  # killed at the example's timeout
+    final_error: Optional[str] = None  # the final-state check's failure
+
+
+def _run_example(official: Official, example: Example) -> ExampleRun:
+    """Run one example to its end on a fresh real-time emulator of its own, then check that emulator."""
+    emu, closed = start_emulator()
+    try:
+        args = [str(BOOTSTRAP), str(emu.port), str(official.examples / example.path), "--ip", "127.0.0.1"]
+        proc = subprocess.Popen([official.python, *args], env=official.env(), stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+        try:
+            out, err = proc.communicate(timeout=example.timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            out, err = proc.communicate()
+            return ExampleRun(subprocess.CompletedProcess(args, proc.returncode, out, err), closed,
+                              len(emu.core.sessions.sessions()), timed_out=True)
+        run = ExampleRun(subprocess.CompletedProcess(args, proc.returncode, out, err), closed,
+                         len(emu.core.sessions.sessions()))
+        if example.final is not None and proc.returncode == 0:
+            try:
+                example.final(emu)
+            except AssertionError as exc:
+                run.final_error = str(exc)
+        return run
+    finally:
+        emu.stop()
+
+
+@pytest.fixture(scope="module")
+def example_runs(official: Official) -> Iterator[dict[str, "Future[ExampleRun]"]]:
+    """Every example at once, a few at a time (their motions take real time; the CPU is mostly idle):
+    the longest first. Each test then waits for its own."""
+    present = [e for e in EXAMPLES if (official.examples / e.path).is_file()]
+    pool = ThreadPoolExecutor(max_workers=CONCURRENT_EXAMPLES, thread_name_prefix="official-example")
+    runs = {e.id: pool.submit(_run_example, official, e) for e in sorted(present, key=lambda e: -e.timeout_s)}
+    try:
+        yield runs
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
 @pytest.mark.parametrize("example", [pytest.param(e, id=e.id, marks=[pytest.mark.slow] if e.timeout_s > 30 else [])
                                      for e in EXAMPLES])
-def test_official_example(official: Official, emulator: Emulator, caplog, example: Example) -> None:
-    script = official.examples / example.path
-    if not script.is_file():
-        pytest.skip(f"{script} is not in KORTEX_EXAMPLES")
-    result = run_official(official, [str(BOOTSTRAP), str(emulator.port), str(script), "--ip", "127.0.0.1"],
-                          example.timeout_s)
+def test_official_example(official: Official, example_runs, example: Example) -> None:
+    if example.id not in example_runs:
+        pytest.skip(f"{official.examples / example.path} is not in KORTEX_EXAMPLES")
+    run = example_runs[example.id].result()
+    result = run.result
     report = f"\n--- stdout\n{result.stdout[-4000:]}\n--- stderr\n{result.stderr[-4000:]}"
+    assert not run.timed_out, f"{example.path} did not finish in {example.timeout_s:.0f} s{report}"
     assert result.returncode == 0, f"{example.path} exited with {result.returncode}{report}"
     for line in example.expect:
         assert line in result.stdout, f"{example.path} did not print {line!r}{report}"
@@ -259,17 +321,16 @@ def test_official_example(official: Official, emulator: Emulator, caplog, exampl
     if example.motion:
         assert "ACTION_ABORT" not in result.stdout, f"a motion was aborted{report}"
         assert "ACTION_END" in result.stdout, report
-    _check_clean_exit(result, emulator, caplog, report, example.connects)
-    if example.final is not None:
-        example.final(emulator)
+    _check_clean_exit(result, run.closed, run.sessions_left, report, example.connects)
+    assert run.final_error is None, f"final state: {run.final_error}{report}"
 
 
-def _check_clean_exit(result, emulator: Emulator, caplog, report: str, connects: bool = True) -> None:
+def _check_clean_exit(result, closed: list[str], sessions_left: int, report: str, connects: bool = True) -> None:
     # the client's keep-alive thread prints this when no response came for session_inactivity_timeout
     assert "Connection timeout detected" not in result.stderr, report
     if connects:  # every connecting example ends with CloseSession; the emulator must have honoured it
-        assert any("closed: closed by the client" in r.getMessage() for r in caplog.records), report
-    assert emulator.core.sessions.sessions() == []
+        assert "closed by the client" in closed, f"sessions closed: {closed}{report}"
+    assert sessions_left == 0, report
 
 
 class Terminal:
@@ -326,8 +387,9 @@ class Terminal:
 
 
 @pytest.mark.slow
-def test_official_gripper_low_level_example_under_a_terminal(official: Official, emulator: Emulator, caplog) -> None:
+def test_official_gripper_low_level_example_under_a_terminal(official: Official, emulator) -> None:
     """107: keys '3' then '0' send the gripper to 40 % then 10 % through BaseCyclic over UDP; ESC quits."""
+    emulator, closed = emulator
     script = official.examples / "107-Gripper_low_level_command/01-gripper_low_level_command.py"
     if not script.is_file():
         pytest.skip(f"{script} is not in KORTEX_EXAMPLES")
@@ -347,7 +409,7 @@ def test_official_gripper_low_level_example_under_a_terminal(official: Official,
     report = f"\n--- terminal\n{result.stdout[-4000:]}\n--- stderr\n{result.stderr[-4000:]}"
     assert result.returncode == 0, report
     assert "Error in refresh" not in result.stdout, report
-    _check_clean_exit(result, emulator, caplog, report)
+    _check_clean_exit(result, closed, len(emulator.core.sessions.sessions()), report)
     assert emulator.core.servoing_mode == 2, "Cleanup() should have restored SINGLE_LEVEL_SERVOING"
 
 
@@ -357,7 +419,8 @@ def _gripper_at_percent(emu: Emulator, percent: float) -> None:
     assert abs(position - percent) <= 1.6, f"gripper at {position:.2f} %, expected {percent} %"
 
 
-def test_official_client_session(official: Official, emulator: Emulator, caplog) -> None:
+def test_official_client_session(official: Official, emulator) -> None:
+    emulator, closed = emulator
     result = run_official(official, [str(SESSION_PROBE), str(emulator.port)], 30)
     assert result.returncode == 0, f"--- stdout\n{result.stdout}\n--- stderr\n{result.stderr}"
     out = json.loads(result.stdout.strip().splitlines()[-1])
@@ -366,7 +429,7 @@ def test_official_client_session(official: Official, emulator: Emulator, caplog)
     assert good["connections"] == 1
     # 0.8 s idle with a 150 ms keep-alive interval: several KeepAlives, each answered within 120 ms
     assert good["keep_alive_ok"] >= 3 and good["keep_alive_timeout"] == 0, good
-    assert any("closed: closed by the client" in r.getMessage() for r in caplog.records)
+    assert "closed by the client" in closed, closed
     assert out["wrong_password"] == {"raised": "KServerException", "code": ERROR_PROTOCOL_SERVER,
                                      "sub_code": INVALID_PASSWORD}
     assert out["unknown_user"] == {"raised": "KServerException", "code": ERROR_PROTOCOL_SERVER,
