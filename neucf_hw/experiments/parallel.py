@@ -46,12 +46,37 @@ SINGLE_THREAD_ENV = {name: "1" for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THR
                                             "OPENCV_FOR_THREADS_NUM")}
 
 
+def usable_cpus() -> list[int]:
+    """The CPUs this process may run on (empty where the platform cannot say or pin)."""
+    try:
+        return sorted(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return []
+
+
 def default_jobs() -> int:
     """The cores this process may run on."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not Linux
-        return os.cpu_count() or 1
+    return len(usable_cpus()) or os.cpu_count() or 1
+
+
+def worker_cpus(jobs: int) -> list[Optional[int]]:
+    """The CPU each of ``jobs`` workers keeps to, or None (free) for all of them where there are fewer
+    CPUs than workers. A worker's runner and emulator threads take turns (lockstep): kept on one CPU,
+    they hand over on it with their caches warm, instead of waking each other across CPUs. Measured
+    (README, Benchmarks): 13-16 % less time with one worker on two CPUs; with every CPU busy, as
+    with --jobs 2 on two, no change beyond the host's noise."""
+    cpus = usable_cpus()
+    if not cpus or jobs > len(cpus):
+        return [None] * jobs
+    return cpus[:jobs]
+
+
+def _keep_to(cpu: Optional[int]) -> None:
+    if cpu is not None:
+        try:
+            os.sched_setaffinity(0, {cpu})  # this thread; the threads it starts inherit it
+        except OSError as exc:  # e.g. the CPU was taken away meanwhile: run free
+            log.debug("could not keep to CPU %d: %s", cpu, exc)
 
 
 @dataclass(frozen=True)
@@ -123,8 +148,9 @@ def _portable(exc: BaseException) -> BaseException:
         return RuntimeError(f"{type(exc).__name__}: {exc}")
 
 
-def _worker_main(worker_id: int, inbox, outbox, log_level: int) -> None:
+def _worker_main(worker_id: int, inbox, outbox, log_level: int, cpu: Optional[int] = None) -> None:
     """A worker process: cells from ``inbox`` until None; runs, logs and errors to ``outbox``."""
+    _keep_to(cpu)
     _stop_on_sigterm()
     root = logging.getLogger()
     root.handlers[:] = [logging.handlers.QueueHandler(outbox)]
@@ -207,12 +233,13 @@ class _Worker:
     """One worker process with its own queues: a worker killed while it writes can leave its queue's
     lock taken, so no other worker may share it (a shared outbox then blocks everyone)."""
 
-    def __init__(self, ctx, worker_id: int, log_level: int) -> None:
+    def __init__(self, ctx, worker_id: int, log_level: int, cpu: Optional[int] = None) -> None:
         self.id = worker_id
+        self.cpu = cpu
         self.inbox = ctx.Queue()
         self.outbox = ctx.Queue()
         self.task: Optional[CellTask] = None
-        self.process = ctx.Process(target=_worker_main, args=(worker_id, self.inbox, self.outbox, log_level),
+        self.process = ctx.Process(target=_worker_main, args=(worker_id, self.inbox, self.outbox, log_level, cpu),
                                    name=f"neucf-worker-{worker_id}", daemon=True)
         self.process.start()
 
@@ -234,7 +261,7 @@ class CellPool:
         self._idle_deaths = 0
         self.workers: list[_Worker] = []
         with _spawning():
-            self.workers = [_Worker(self._ctx, next(self._ids), self._log_level) for _ in range(jobs)]
+            self.workers = [_Worker(self._ctx, next(self._ids), self._log_level, cpu) for cpu in worker_cpus(jobs)]
 
     def idle(self) -> list[_Worker]:
         return [w for w in self.workers if w.task is None and w.process.is_alive()]
@@ -258,8 +285,8 @@ class CellPool:
                 if self._idle_deaths > MAX_RERUNS * max(1, len(self.workers) + 1):
                     raise RuntimeError(f"experiment workers keep dying without a cell (last exit code "
                                        f"{w.process.exitcode}); run with --jobs 1 --log-level DEBUG to see why")
-            with _spawning():
-                self.workers.append(_Worker(self._ctx, next(self._ids), self._log_level))
+            with _spawning():  # the new worker keeps to the CPU of the one it replaces
+                self.workers.append(_Worker(self._ctx, next(self._ids), self._log_level, w.cpu))
         return out
 
     def _drain(self, timeout: float) -> list[Event]:

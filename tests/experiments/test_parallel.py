@@ -15,7 +15,9 @@ from pathlib import Path
 import pytest
 
 from neucf_hw.cli.main import main as neucf
-from neucf_hw.experiments.parallel import CellTask, PlanOrder, cell_tasks, longest_first, run_parallel
+from neucf_hw.experiments import parallel
+from neucf_hw.experiments.parallel import (CellTask, PlanOrder, cell_tasks, longest_first, run_parallel,
+                                           usable_cpus)
 from neucf_hw.experiments.runner import ExperimentPlan
 from neucf_hw.experiments.scenarios import load_builtin
 
@@ -51,13 +53,16 @@ def test_jobs_2_gives_the_same_tables_as_jobs_1(jobs_1, tmp_path, capsys) -> Non
 
 def test_a_killed_workers_cell_runs_again(jobs_1, tmp_path, caplog) -> None:
     """The worker is killed (SIGKILL) while its first cell is half done: that cell's runs are
-    dropped and it runs again on a new worker; the set comes out as if nothing happened."""
-    killed = []
+    dropped and it runs again on a new worker; the set comes out as if nothing happened. The
+    worker keeps to the first usable CPU, and so does the one that replaces it."""
+    killed, kept_to = [], []
 
     def progress(label: str) -> None:
+        children = multiprocessing.active_children()
+        assert len(children) == 1
+        if usable_cpus():
+            kept_to.append(os.sched_getaffinity(children[0].pid))
         if not killed:  # the first run came back: the worker is now on the cell's second run
-            children = multiprocessing.active_children()
-            assert len(children) == 1
             os.kill(children[0].pid, signal.SIGKILL)
             killed.append(children[0].pid)
 
@@ -66,6 +71,8 @@ def test_a_killed_workers_cell_runs_again(jobs_1, tmp_path, caplog) -> None:
         records = run_parallel(plan, tmp_path / "set", jobs=1, progress=progress, plots="none")
     assert killed
     assert any("died" in rec.message and "static_1/A r1" in rec.message for rec in caplog.records)
+    if usable_cpus():  # the first worker and the one that replaced it
+        assert len(kept_to) >= 2 and all(cpus == {usable_cpus()[0]} for cpus in kept_to), kept_to
     assert _without_wall(records) == _without_wall(json.loads((jobs_1 / "results.json").read_text()))
 
 
@@ -136,6 +143,15 @@ def test_a_stop_that_lands_where_python_cannot_raise_is_delivered_again_quietly(
     assert out.strip() == "stopped" and code == 0, (out, err)
     assert seconds < 3.0  # the callback's sleep ends at the signal; the loop does not run on
     assert "Traceback" not in err and "Exception ignored" not in err, err
+
+
+def test_each_worker_keeps_to_its_own_cpu_while_there_are_enough(monkeypatch) -> None:
+    monkeypatch.setattr(parallel, "usable_cpus", lambda: [2, 5, 7])
+    assert parallel.worker_cpus(2) == [2, 5]
+    assert parallel.worker_cpus(3) == [2, 5, 7]
+    assert parallel.worker_cpus(4) == [None] * 4  # more workers than CPUs: the kernel places them
+    monkeypatch.setattr(parallel, "usable_cpus", lambda: [])  # a platform that cannot pin
+    assert parallel.worker_cpus(1) == [None]
 
 
 def test_plan_order_hands_cells_on_in_the_plans_order() -> None:
