@@ -265,22 +265,23 @@ class ExampleRun:
     final_error: Optional[str] = None  # the final-state check's failure
 
 
-def _run_example(official: Official, example: Example) -> ExampleRun:
+def _run_example(official: Official, example: Example, live: list[subprocess.Popen]) -> ExampleRun:
     """Run one example to its end on a fresh real-time emulator of its own, then check that emulator."""
     emu, closed = start_emulator()
     try:
         args = [str(BOOTSTRAP), str(emu.port), str(official.examples / example.path), "--ip", "127.0.0.1"]
         proc = subprocess.Popen([official.python, *args], env=official.env(), stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True)
+        live.append(proc)
         try:
             out, err = proc.communicate(timeout=example.timeout_s)
+            timed_out = False
         except subprocess.TimeoutExpired:
             proc.kill()
             out, err = proc.communicate()
-            return ExampleRun(subprocess.CompletedProcess(args, proc.returncode, out, err), closed,
-                              len(emu.core.sessions.sessions()), timed_out=True)
+            timed_out = True
         run = ExampleRun(subprocess.CompletedProcess(args, proc.returncode, out, err), closed,
-                         len(emu.core.sessions.sessions()))
+                         len(emu.core.sessions.sessions()), timed_out)
         if example.final is not None and proc.returncode == 0:
             try:
                 example.final(emu)
@@ -292,16 +293,25 @@ def _run_example(official: Official, example: Example) -> ExampleRun:
 
 
 @pytest.fixture(scope="module")
-def example_runs(official: Official) -> Iterator[dict[str, "Future[ExampleRun]"]]:
-    """Every example at once, a few at a time (their motions take real time; the CPU is mostly idle):
-    the longest first. Each test then waits for its own."""
-    present = [e for e in EXAMPLES if (official.examples / e.path).is_file()]
+def example_runs(official: Official, request) -> Iterator[dict[str, "Future[ExampleRun]"]]:
+    """The selected examples at once, a few at a time (their motions take real time; the CPU is
+    mostly idle), the longest first; each test then waits for its own. Whatever still runs when the
+    module ends (an interrupted session) is killed."""
+    selected = {item.callspec.params["example"].id for item in request.session.items
+                if getattr(item, "originalname", "") == "test_official_example" and hasattr(item, "callspec")}
+    chosen = [e for e in EXAMPLES if e.id in selected and (official.examples / e.path).is_file()]
     pool = ThreadPoolExecutor(max_workers=CONCURRENT_EXAMPLES, thread_name_prefix="official-example")
-    runs = {e.id: pool.submit(_run_example, official, e) for e in sorted(present, key=lambda e: -e.timeout_s)}
+    live: list[subprocess.Popen] = []
+    runs = {e.id: pool.submit(_run_example, official, e, live) for e in sorted(chosen, key=lambda e: -e.timeout_s)}
     try:
         yield runs
     finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+        for future in runs.values():
+            future.cancel()
+        for proc in live:
+            if proc.poll() is None:
+                proc.kill()
+        pool.shutdown(wait=True)
 
 
 @pytest.mark.parametrize("example", [pytest.param(e, id=e.id, marks=[pytest.mark.slow] if e.timeout_s > 30 else [])
