@@ -150,11 +150,11 @@ def _portable(exc: BaseException) -> BaseException:
 
 def _worker_main(worker_id: int, inbox, outbox, log_level: int, cpu: Optional[int] = None) -> None:
     """A worker process: cells from ``inbox`` until None; runs, logs and errors to ``outbox``."""
-    _keep_to(cpu)
     _stop_on_sigterm()
     root = logging.getLogger()
     root.handlers[:] = [logging.handlers.QueueHandler(outbox)]
     root.setLevel(log_level)
+    _keep_to(cpu)  # before any thread starts (the queue's feeder starts with the first message)
     parent = os.getppid()
     try:
         while os.getppid() == parent:
