@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -10,6 +11,15 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Ctrl-C reaches the processes the tests start. A shell without job control starts a
+    background command (``pytest &`` in a script) with SIGINT ignored, and every child inherits
+    that, so the tests that press Ctrl-C on a CLI would see it ignored; with Python's own handler
+    here, a child starts with the default action (exec resets handled signals, not ignored ones)."""
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def shared_dir() -> Path | None:
