@@ -105,18 +105,32 @@ def run_neucf(words: list[str], cwd: Path, env: dict[str, str]) -> subprocess.Co
                           capture_output=True, text=True, timeout=900, stdin=subprocess.DEVNULL)
 
 
+VIEW_UP = re.compile(r"view: http://127\.0\.0\.1:\d+/")
+
+
 def run_live(words: list[str], cwd: Path, env: dict[str, str]) -> None:
-    """A command that serves until stopped (the live view): it must come up, and Ctrl-C must end it
-    cleanly (exit 0 or 130, no traceback)."""
-    import time
+    """A command that serves until stopped (the live view): it must come up (print the page's
+    address), and Ctrl-C must end it cleanly (exit 0 or 130, no traceback)."""
+    import queue
+    import threading
 
     proc = subprocess.Popen([sys.executable, "-m", "neucf_hw.cli.main", *words[1:], "--view-port", "0"], cwd=cwd,
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    lines: queue.Queue = queue.Queue()
+    reader = threading.Thread(target=lambda: [lines.put(line) for line in proc.stderr], daemon=True)
+    reader.start()
+    seen: list[str] = []
     try:
-        time.sleep(8.0)
-        assert proc.poll() is None, proc.communicate()
+        while not any(VIEW_UP.search(line) for line in seen):
+            try:
+                seen.append(lines.get(timeout=60))
+            except queue.Empty:
+                raise AssertionError("the view printed no address in 60 s:\n" + "".join(seen)) from None
+        assert proc.poll() is None, "".join(seen)
         proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=60)
+        proc.wait(timeout=60)
+        reader.join(timeout=10)
+        err = "".join(seen + list(lines.queue))
         assert proc.returncode in (0, 130) and "Traceback" not in err, err[-2000:]
     finally:
         if proc.poll() is None:
