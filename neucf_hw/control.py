@@ -11,6 +11,7 @@ one registers a factory with ``register_controller``.
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass
 from typing import Callable, Optional, Protocol, Sequence
 
@@ -42,7 +43,7 @@ class EndEffectorState:
     def __post_init__(self) -> None:
         if len(self.position_cm) != 2 or len(self.velocity_cm_s) != 2:
             raise ValueError("EndEffectorState needs 2-D position_cm and velocity_cm_s")
-        if not (np.all(np.isfinite(self.position_cm)) and np.all(np.isfinite(self.velocity_cm_s))):
+        if not all(math.isfinite(v) for v in (*self.position_cm, *self.velocity_cm_s)):
             raise ValueError(f"EndEffectorState must be finite, got {self}")
 
 

@@ -1,10 +1,9 @@
 """What the controllers see of the camera's beacon states, with the arm's occlusion handled."""
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from typing import Sequence
-
-import numpy as np
 
 from ..beacons import BeaconState, Visibility
 
@@ -54,8 +53,10 @@ class BeaconView:
 
 
 def distance_to_segment(p, a, b) -> float:
-    p, a, b = (np.asarray(v, dtype=float) for v in (p, a, b))
-    ab = b - a
-    denom = float(ab @ ab)
-    s = 0.0 if denom == 0 else float(np.clip((p - a) @ ab / denom, 0.0, 1.0))
-    return float(np.linalg.norm(p - (a + s * ab)))
+    """Distance (cm) of the point p from the segment a-b, all (x, y). Plain floats: it runs for
+    every beacon at every control step, where numpy's per-call cost on 2-vectors is most of it."""
+    (px, py), (ax, ay), (bx, by) = p, a, b
+    abx, aby = float(bx) - ax, float(by) - ay
+    denom = abx * abx + aby * aby
+    s = 0.0 if denom == 0 else min(max(((px - ax) * abx + (py - ay) * aby) / denom, 0.0), 1.0)
+    return math.hypot(px - (ax + s * abx), py - (ay + s * aby))
