@@ -21,6 +21,9 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "tests" / "view"))
+from view_rig import NeucfProcess  # noqa: E402
+
 README = REPO / "README.md"
 LAB_ONLY = re.compile(r"192\.168\.|/dev/video|--address |ray://")
 pytestmark = pytest.mark.slow
@@ -105,36 +108,18 @@ def run_neucf(words: list[str], cwd: Path, env: dict[str, str]) -> subprocess.Co
                           capture_output=True, text=True, timeout=900, stdin=subprocess.DEVNULL)
 
 
-VIEW_UP = re.compile(r"view: http://127\.0\.0\.1:\d+/")
-
-
 def run_live(words: list[str], cwd: Path, env: dict[str, str]) -> None:
     """A command that serves until stopped (the live view): it must come up (print the page's
     address), and Ctrl-C must end it cleanly (exit 0 or 130, no traceback)."""
-    import queue
-    import threading
-
-    proc = subprocess.Popen([sys.executable, "-m", "neucf_hw.cli.main", *words[1:], "--view-port", "0"], cwd=cwd,
-                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    lines: queue.Queue = queue.Queue()
-    reader = threading.Thread(target=lambda: [lines.put(line) for line in proc.stderr], daemon=True)
-    reader.start()
-    seen: list[str] = []
+    proc = NeucfProcess([*words[1:], "--view-port", "0"], cwd, env)
     try:
-        while not any(VIEW_UP.search(line) for line in seen):
-            try:
-                seen.append(lines.get(timeout=60))
-            except queue.Empty:
-                raise AssertionError("the view printed no address in 60 s:\n" + "".join(seen)) from None
-        assert proc.poll() is None, "".join(seen)
-        proc.send_signal(signal.SIGINT)
-        proc.wait(timeout=60)
-        reader.join(timeout=10)
-        err = "".join(seen + list(lines.queue))
-        assert proc.returncode in (0, 130) and "Traceback" not in err, err[-2000:]
+        proc.wait_for(r"view: http://127\.0\.0\.1:\d+/")
+        assert proc.proc.poll() is None, "\n".join(proc.stderr)
+        code = proc.interrupt(timeout_s=60)
+        err = "\n".join(proc.stderr)
+        assert code in (0, 130) and "Traceback" not in err, err[-2000:]
     finally:
-        if proc.poll() is None:
-            proc.kill()
+        proc.close()
 
 
 def run_server(words: list[str], cwd: Path) -> None:

@@ -35,14 +35,18 @@ def launch_chromium(playwright):
 
 
 class NeucfProcess:
-    def __init__(self, argv: list[str], cwd: Path) -> None:
-        env = {**os.environ, "PYTHONPATH": str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    def __init__(self, argv: list[str], cwd: Path, env: Optional[dict[str, str]] = None) -> None:
+        """``env``: the environment to start it in (default: this process's, with the repo on PYTHONPATH)."""
+        if env is None:
+            env = {**os.environ, "PYTHONPATH": str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", "")}
         self.proc = subprocess.Popen([sys.executable, "-m", "neucf_hw.cli.main", *argv], cwd=cwd, env=env,
                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         self.stderr: list[str] = []
         self.stdout: list[str] = []
-        for stream, sink in ((self.proc.stderr, self.stderr), (self.proc.stdout, self.stdout)):
-            threading.Thread(target=self._pump, args=(stream, sink), daemon=True).start()
+        self._pumps = [threading.Thread(target=self._pump, args=(stream, sink), daemon=True)
+                       for stream, sink in ((self.proc.stderr, self.stderr), (self.proc.stdout, self.stdout))]
+        for pump in self._pumps:
+            pump.start()
 
     @staticmethod
     def _pump(stream, sink: list[str]) -> None:
@@ -66,10 +70,13 @@ class NeucfProcess:
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGINT)
         try:
-            return self.proc.wait(timeout=timeout_s)
+            code = self.proc.wait(timeout=timeout_s)
         except subprocess.TimeoutExpired:
             self.close()
             return None
+        for pump in self._pumps:  # what it printed last is in stdout / stderr too
+            pump.join(timeout=10)
+        return code
 
     def close(self) -> None:
         if self.proc.poll() is None:
