@@ -15,6 +15,7 @@ Rules (documented in the README, "Emulator behaviour"):
 from __future__ import annotations
 
 import logging
+import math
 import random
 import threading
 import time
@@ -27,6 +28,8 @@ from neucf_hw.kortex.server import Connection
 from neucf_hw.pb import Errors_pb2, Session_pb2
 
 log = logging.getLogger(__name__)
+
+WATCH_MAX_S = 1.0  # the watchdog looks at least this often, whatever the deadlines say
 
 
 @dataclass
@@ -58,6 +61,7 @@ class SessionRegistry:
         self._lock = threading.Lock()
         self._rng = random.Random(rng_seed)
         self._stop = threading.Event()
+        self._wake = threading.Event()  # a deadline came sooner (a new session, a fired one alive again)
         self._thread: Optional[threading.Thread] = None
 
     # ------------------------------------------------------------ lifecycle
@@ -67,6 +71,7 @@ class SessionRegistry:
 
     def stop(self) -> None:
         self._stop.set()
+        self._wake.set()
         if self._thread:
             self._thread.join(timeout=1.0)
 
@@ -99,6 +104,7 @@ class SessionRegistry:
                 connection_timeout_s=(info.connection_inactivity_timeout or 2000) / 1000.0,
             )
             self._sessions[sid] = session
+        self._wake.set()
         conn.state["session_id"] = sid
         conn.state["session"] = session
         log.info("%s opened (session timeout %.1f s, connection timeout %.1f s)", session.label,
@@ -122,7 +128,9 @@ class SessionRegistry:
                 Errors_pb2.ERROR_PROTOCOL_SERVER, Errors_pb2.INVALID_SESSION,
             )
         session.last_request = time.monotonic()
-        session.watchdog_fired = False
+        if session.watchdog_fired:  # its connection deadline is back: the watchdog must see it
+            session.watchdog_fired = False
+            self._wake.set()
         return session
 
     def close(self, session: Session, reason: str) -> None:
@@ -153,8 +161,28 @@ class SessionRegistry:
             if now - session.last_request > session.session_timeout_s:
                 self.close(session, f"inactive for more than {session.session_timeout_s:.1f} s")
 
+    def next_deadline(self) -> float:
+        """The earliest monotonic time at which a timeout can fire, on what the sessions have
+        received so far (inf without sessions): activity only moves it later."""
+        soonest = math.inf
+        for session in self.sessions():
+            if not session.watchdog_fired:
+                silent_since = max(session.conn.last_rx, session.last_request)
+                soonest = min(soonest, silent_since + session.connection_timeout_s)
+            soonest = min(soonest, session.last_request + session.session_timeout_s)
+        return soonest
+
     def _watch(self, period_s: float) -> None:
-        while not self._stop.wait(period_s):
+        """Sleep until the next deadline (at least ``period_s``, at most ``WATCH_MAX_S``), then
+        check: a polling watchdog would wake a busy client's emulator a hundred times a second
+        for nothing. A deadline that comes sooner (a new session, a fired one alive again)
+        wakes it at once."""
+        while not self._stop.is_set():
+            wait = min(max(self.next_deadline() - time.monotonic() + 1e-3, period_s), WATCH_MAX_S)
+            self._wake.wait(wait)
+            self._wake.clear()
+            if self._stop.is_set():
+                return
             try:
                 self.check()
             except Exception:

@@ -490,8 +490,11 @@ class KortexArm(ArmDriver):
         return vx, vy
 
     def _watch(self) -> None:
+        """Stop the arm once a velocity stream has had no command for ``watchdog_ms``. It sleeps
+        until the latest command's deadline (a stream that starts meanwhile has a later one), not
+        polling: a busy control loop would otherwise wake it fifty times a second for nothing."""
         period = self.options.watchdog_ms / 1000.0
-        while not self._watchdog_stop.wait(min(0.02, period / 4)):
+        while not self._watchdog_stop.wait(self._watch_delay(period)):
             if self._streaming and time.monotonic() - self._last_velocity_t > period:
                 self._end_stream()
                 self._held_feedback = None
@@ -501,6 +504,12 @@ class KortexArm(ArmDriver):
                         self._router.call(uid("Base.Stop"), timeout=1.0)
                 except KortexError as exc:
                     log.error("watchdog could not stop the arm: %s", exc)
+
+    def _watch_delay(self, period: float) -> float:
+        """Until just past the stream's deadline while it streams (at least 1 ms), else ``period``."""
+        if not self._streaming:
+            return period
+        return min(max(self._last_velocity_t + period - time.monotonic() + 1e-3, 1e-3), period)
 
     def _end_stream(self) -> None:
         """No velocity stream any more: the arm is brought to rest by what follows (Stop, an action)."""

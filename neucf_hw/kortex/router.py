@@ -8,9 +8,10 @@ id and handle identifier on a separate thread, so a callback may itself make cal
 Reading is leader/follower: a caller waiting for its response reads the socket itself while no
 other thread does (the leader); responses it reads for other callers (followers) and
 notifications are handed to them, and when it has its own it passes the lead to a follower. No
-thread switch stands between the response and its caller. While no call has been made for
-``IDLE_GRACE_S``, an idle reader thread watches the socket instead, so notifications and a lost
-connection are still seen; it never blocks while holding the lead.
+thread switch stands between the response and its caller. While no call has been made for a
+grace (``IDLE_GRACE_S``, longer while calls come often: see there), an idle reader thread watches
+the socket instead, so notifications and a lost connection are still seen; it never blocks while
+holding the lead.
 
 A call is one held section for Ctrl-C (see ``interrupts``): a KeyboardInterrupt in the main thread
 surfaces between reads, once the lead, the pending table and the TCP stream are in order, so the
@@ -38,11 +39,15 @@ log = logging.getLogger(__name__)
 T = TypeVar("T", bound=PbMessage)
 NotificationCallback = Callable[[bytes], None]
 DEFAULT_TIMEOUT_S = 10.0
-# The idle reader watches the socket once no call has run for IDLE_GRACE_S; while calls run it
-# looks again every IDLE_RECHECK_S. Watching sooner would wake it on every response of a busy
-# loop. So a notification that comes while the caller is between calls may wait that long unread,
-# unless someone calls ``pump()`` (the driver does before waiting for a motion's notification).
+# The idle reader watches the socket once no call has run for a grace of IDLE_GRACE_S; while
+# calls run it looks again every IDLE_RECHECK_S. Watching sooner would wake it on every response
+# of a busy loop. Each time a caller's response woke its watch all the same (the calls come a
+# little further apart than the grace), the grace doubles, up to IDLE_GRACE_MAX_S; a watch that
+# finds no caller about brings it back to IDLE_GRACE_S. So a notification that comes while the
+# caller is between calls may wait up to the grace unread, unless someone calls ``pump()`` (the
+# driver does before waiting for a motion's notification) or the next call reads it.
 IDLE_GRACE_S = 0.002
+IDLE_GRACE_MAX_S = 0.02
 IDLE_RECHECK_S = 0.005
 # How long the leading caller polls for its response without sleeping (see Transport.receive).
 DEFAULT_SPIN_S = 0.0
@@ -246,16 +251,24 @@ class Router:
 
     def _idle_loop(self) -> None:
         """Watch the socket while no caller does: notifications, late responses, a lost connection."""
-        transport = self.transport
+        transport, grace = self.transport, IDLE_GRACE_S
         while not transport.closed and self.closed_reason is None:
             with self._lock:
                 busy = self._callers or self._leader
                 quiet_for = time.monotonic() - self._last_active
-            if busy or quiet_for < IDLE_GRACE_S:
-                transport.wait_closed(IDLE_RECHECK_S if busy else IDLE_GRACE_S - quiet_for)
+            if busy or quiet_for < grace:
+                transport.wait_closed(IDLE_RECHECK_S if busy else grace - quiet_for)
                 continue
-            if transport.wait_readable(_IDLE_POLL_S) and not self._callers:
-                self.pump()  # (with a caller about, what arrived is most likely its response: it reads it)
+            sent_before = self.last_tx
+            if not transport.wait_readable(_IDLE_POLL_S):
+                grace = IDLE_GRACE_S  # quiet: the calls have stopped
+            elif self._callers or self.last_tx != sent_before:
+                # most likely the response to a call made meanwhile, which its caller reads (or
+                # has read): watch later next time
+                grace = min(2.0 * grace, max(IDLE_GRACE_MAX_S, grace))
+            else:
+                grace = IDLE_GRACE_S
+                self.pump()
         if self.closed_reason is None:  # e.g. a failed send closed the transport
             self._on_close(transport.lost)
 

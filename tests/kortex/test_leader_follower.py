@@ -152,6 +152,37 @@ def test_idle_reader_waits_for_quiet_and_pump_dispatches(ws, monkeypatch):
         assert event.wait(1.0) and got == [Base_pb2.ACTION_START, Base_pb2.ACTION_END]
 
 
+def test_idle_reader_backs_off_while_calls_come_often(ws):
+    """Calls a little further apart than the idle grace: their responses wake the idle reader's
+    watch only the first few times (its grace doubles each time, up to IDLE_GRACE_MAX_S), and a
+    notification after the calls have stopped is still delivered by the idle reader, unpumped."""
+    gap_s = 2.5 * router_module.IDLE_GRACE_S
+    assert gap_s < router_module.IDLE_GRACE_MAX_S / 2  # room for the host to be slow
+    with ws.login("tcp", keepalive_interval=3600.0) as client:
+        got: list[int] = []
+        event = threading.Event()
+        subscribe(client, got, event)
+        woken: list[bool] = []
+        transport = client.router.transport
+        watch = transport.wait_readable
+
+        def recording(timeout: float) -> bool:
+            ready = watch(timeout)
+            if threading.current_thread().name == "kortex-tcp-rx" and ready:
+                woken.append(bool(client.router._callers))
+            return ready
+
+        transport.wait_readable = recording
+        time.sleep(0.05)  # the idle reader is watching
+        for _ in range(60):
+            assert client.router.call(GET_ARM_STATE, response_type=Base_pb2.ArmStateInformation) == ARM_STATE
+            time.sleep(gap_s)
+        assert len(woken) <= 8, f"the idle reader's watch was woken {len(woken)} times by 60 calls' responses"
+        time.sleep(0.1)  # quiet: it watches again
+        assert ws.publish_action(Base_pb2.ACTION_END) == 1
+        assert event.wait(1.0) and got == [Base_pb2.ACTION_END]
+
+
 @pytest.mark.parametrize("kind", KINDS)
 def test_spin_wait_round_trips_and_gives_up(ws, kind):
     """With a spin budget, fast answers come back; a slow one (beyond the budget) still does."""

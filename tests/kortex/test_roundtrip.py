@@ -10,6 +10,7 @@ import time
 
 import pytest
 
+from kortex_emulator.sessions import WATCH_MAX_S
 from neucf_hw.kortex.errors import KortexConnectionError, KortexServerError, KortexSessionError, KortexTimeoutError
 from neucf_hw.kortex.header import FrameType
 from neucf_hw.kortex.ids import RPCS_BY_UID, SERVICE_NAMES, uid
@@ -160,6 +161,34 @@ def test_session_timeout_by_watchdog_thread_and_keepalive_prevents_it(ws):
     finally:
         idle.close()
         alive.close()
+
+
+def test_watchdog_sleeps_until_a_deadline_and_wakes_for_a_sooner_one(ws):
+    """The watchdog thread does not poll: with one busy session (2 s timeouts) it looks a few times
+    a second at most; a new session with a short connection timeout, and a silent session
+    alive again after its watchdog fired, are still caught within a fraction of WATCH_MAX_S."""
+    checks: list[float] = []
+    check = ws.sessions.check
+    ws.sessions.check = lambda now=None: (checks.append(time.monotonic()), check(now))[1]
+    ws.sessions.start_watchdog(0.01)
+    busy = ws.login("tcp", connection_inactivity_timeout_ms=2000)
+    try:
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 0.5:
+            busy.router.call(GET_ARM_STATE)
+            time.sleep(0.002)
+        assert len(checks) <= 3, f"{len(checks)} checks in 0.5 s: the watchdog polls"
+        late = 0.7 * WATCH_MAX_S  # well before the watchdog's own next look
+        with ws.login("tcp", keepalive_interval=3600.0, connection_inactivity_timeout_ms=100) as quiet:
+            sid, t1 = quiet.router.session_id, time.monotonic()
+            assert wait_for(lambda: sid in ws.connection_timeouts, timeout=3.0)
+            assert time.monotonic() - t1 < 0.1 + late
+            quiet.router.call(GET_ARM_STATE)  # alive again: its connection deadline is back
+            t2 = time.monotonic()
+            assert wait_for(lambda: ws.connection_timeouts.count(sid) == 2, timeout=3.0)
+            assert time.monotonic() - t2 < 0.1 + late
+    finally:
+        busy.close()
 
 
 # ----------------------------------------------------------- error responses
