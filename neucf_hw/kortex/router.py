@@ -40,12 +40,13 @@ T = TypeVar("T", bound=PbMessage)
 NotificationCallback = Callable[[bytes], None]
 DEFAULT_TIMEOUT_S = 10.0
 # The idle reader watches the socket once no call has run for a grace of IDLE_GRACE_S; while
-# calls run it looks again every IDLE_RECHECK_S. Watching sooner would wake it on every response
-# of a busy loop. Each time a caller's response woke its watch all the same (the calls come a
-# little further apart than the grace), the grace doubles, up to IDLE_GRACE_MAX_S; a watch that
-# finds no caller about brings it back to IDLE_GRACE_S. So a notification that comes while the
-# caller is between calls may wait up to the grace unread, unless someone calls ``pump()`` (the
-# driver does before waiting for a motion's notification) or the next call reads it.
+# calls run it looks again after IDLE_RECHECK_S or the grace, whichever is longer. Watching
+# sooner would wake it on every response of a busy loop. Each time a caller's response woke its
+# watch all the same (the calls come a little further apart than the grace), the grace doubles,
+# up to IDLE_GRACE_MAX_S; a watch that finds no caller about brings it back to IDLE_GRACE_S. So a
+# notification that comes while the caller is between calls may wait up to the grace unread,
+# unless someone calls ``pump()`` (the driver does before waiting for a motion's notification)
+# or the next call reads it.
 IDLE_GRACE_S = 0.002
 IDLE_GRACE_MAX_S = 0.02
 IDLE_RECHECK_S = 0.005
@@ -257,7 +258,7 @@ class Router:
                 busy = self._callers or self._leader
                 quiet_for = time.monotonic() - self._last_active
             if busy or quiet_for < grace:
-                transport.wait_closed(IDLE_RECHECK_S if busy else grace - quiet_for)
+                transport.wait_closed(max(IDLE_RECHECK_S, grace) if busy else grace - quiet_for)
                 continue
             sent_before = self.last_tx
             if not transport.wait_readable(_IDLE_POLL_S):
