@@ -1,11 +1,12 @@
 #!/usr/bin/env python3
 """Time the experiment set through the real sockets on embedded lockstep emulators (what
 `neucf experiments` does): first one cell's control loop timed without a profiler (wall and CPU
-time per control period), then profiled (cProfile of the runner's thread, and of the embedded
-emulator's threads where they serve the lockstep exchange and the Kortex requests: they share the
-process), then the whole set with --jobs 1 and with --jobs 2, in one run, with simulated seconds
-per wall second for each, the CPU time of all its processes per emulated second (how fast the
-host itself was: it changes from day to day), and whether their tables are the same byte for byte.
+time per control period, context switches per control step), then profiled (cProfile of the
+runner's thread, and of the embedded emulator's threads where they serve the lockstep exchange
+and the Kortex requests: they share the process), then the whole set with --jobs 1 and with
+--jobs 2, in one run, with simulated seconds per wall second for each, the CPU time of all its
+processes per emulated second (how fast the host itself was: it changes from day to day), and
+whether their tables are the same byte for byte.
 
     python tests/bench/bench_experiments.py [--repeats 3] [--scenario a,b] [--jobs 1,2] [--profile-only]
 
@@ -19,6 +20,7 @@ import io
 import json
 import os
 import pstats
+import resource
 import statistics
 import sys
 import tempfile
@@ -145,12 +147,14 @@ def profile(scenario: str = "switch_1", setup: str = "A") -> None:
     import cv2
 
     cv2.setNumThreads(1)  # one OpenCV thread, as in the experiment workers (parallel.SINGLE_THREAD_ENV)
-    load = os.getloadavg()[0]
+    load, switches = os.getloadavg()[0], _context_switches()
     periods, steps, wall, cpu = _run_cell(scenario, setup)
+    switches = _context_switches() - switches
     print(f"== {scenario}/{setup} r1, both controllers, no profiler: {periods} recorded control periods "
           f"({steps} control steps with the unrecorded pace-setting reach) in {wall:.2f} s wall: "
           f"{1000 * wall / periods:.2f} ms per period wall, {1000 * cpu / periods:.2f} ms CPU (the whole "
-          f"process: runner and emulator); load average {load:.1f} -> {os.getloadavg()[0]:.1f}")
+          f"process: runner and emulator); {switches / steps:.1f} context switches per control step (a "
+          f"thread wake-up costs tens of microseconds here); load average {load:.1f} -> {os.getloadavg()[0]:.1f}")
     stats, emulator, periods, wall = _profile_cell(scenario, setup)
     print(f"== profile of the same cell: {periods} periods in {wall:.2f} s wall "
           f"({1000 * wall / max(periods, 1):.2f} ms per period, profilers on)")
@@ -164,6 +168,12 @@ def profile(scenario: str = "switch_1", setup: str = "A") -> None:
     if emulator is not None:
         print("  top of the emulator's profile (own time):")
         _top(emulator, 12)
+
+
+def _context_switches() -> int:
+    """Voluntary and involuntary context switches of this process's threads so far (ended ones too)."""
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    return ru.ru_nvcsw + ru.ru_nivcsw
 
 
 def cpu_seconds() -> float:
