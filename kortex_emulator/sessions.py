@@ -44,6 +44,21 @@ class Session:
     watchdog_fired: bool = False
 
     @property
+    def silent_since(self) -> float:
+        """When its connection last received anything (a frame or a request)."""
+        return max(self.conn.last_rx, self.last_request)
+
+    @property
+    def connection_deadline(self) -> float:
+        """When its connection's silence stops its motion (the arm's watchdog)."""
+        return self.silent_since + self.connection_timeout_s
+
+    @property
+    def session_deadline(self) -> float:
+        """When it is closed for receiving no request."""
+        return self.last_request + self.session_timeout_s
+
+    @property
     def label(self) -> str:
         return f"session {self.id} ({self.username}@{self.conn.label})"
 
@@ -153,12 +168,12 @@ class SessionRegistry:
         """Apply both inactivity timeouts (called by the watchdog thread; tests may call it)."""
         now = time.monotonic() if now is None else now
         for session in self.sessions():
-            silent = now - max(session.conn.last_rx, session.last_request)
-            if not session.watchdog_fired and silent > session.connection_timeout_s:
+            if not session.watchdog_fired and now > session.connection_deadline:
                 session.watchdog_fired = True
-                log.warning("%s: connection silent for %.2f s: stopping its motion", session.label, silent)
+                log.warning("%s: connection silent for %.2f s: stopping its motion", session.label,
+                            now - session.silent_since)
                 self.on_connection_timeout(session)
-            if now - session.last_request > session.session_timeout_s:
+            if now > session.session_deadline:
                 self.close(session, f"inactive for more than {session.session_timeout_s:.1f} s")
 
     def next_deadline(self) -> float:
@@ -167,9 +182,8 @@ class SessionRegistry:
         soonest = math.inf
         for session in self.sessions():
             if not session.watchdog_fired:
-                silent_since = max(session.conn.last_rx, session.last_request)
-                soonest = min(soonest, silent_since + session.connection_timeout_s)
-            soonest = min(soonest, session.last_request + session.session_timeout_s)
+                soonest = min(soonest, session.connection_deadline)
+            soonest = min(soonest, session.session_deadline)
         return soonest
 
     def _watch(self, period_s: float) -> None:

@@ -266,7 +266,7 @@ class Router:
             elif self._callers or self.last_tx != sent_before:
                 # most likely the response to a call made meanwhile, which its caller reads (or
                 # has read): watch later next time
-                grace = min(2.0 * grace, max(IDLE_GRACE_MAX_S, grace))
+                grace = max(grace, min(2.0 * grace, IDLE_GRACE_MAX_S))  # grows to the cap, never shrinks
             else:
                 grace = IDLE_GRACE_S
                 self.pump()
