@@ -41,9 +41,11 @@ NotificationCallback = Callable[[bytes], None]
 DEFAULT_TIMEOUT_S = 10.0
 # The idle reader watches the socket once no call has run for a grace of IDLE_GRACE_S; while
 # calls run it looks again after IDLE_RECHECK_S or the grace, whichever is longer. Watching
-# sooner would wake it on every response of a busy loop. Each time a caller's response woke its
-# watch all the same (the calls come a little further apart than the grace), the grace doubles,
-# up to IDLE_GRACE_MAX_S; a watch that finds no caller about brings it back to IDLE_GRACE_S. So a
+# sooner would wake it on every response of a busy loop. Each time it looked and calls had come
+# since, or a caller's response woke its watch all the same (the calls come a little further
+# apart than the grace), the grace doubles, up to IDLE_GRACE_MAX_S: calls back to back wake it
+# about 50 times a second, not 500 (each wake-up may hold a caller's response up in the GIL).
+# A watch that finds no caller about brings the grace back to IDLE_GRACE_S. So a
 # notification that comes while the caller is between calls may wait up to the grace unread,
 # unless someone calls ``pump()`` (the driver does before waiting for a motion's notification)
 # or the next call reads it.
@@ -53,6 +55,11 @@ IDLE_RECHECK_S = 0.005
 # How long the leading caller polls for its response without sleeping (see Transport.receive).
 DEFAULT_SPIN_S = 0.0
 _IDLE_POLL_S = 1.0
+
+
+def _longer(grace: float) -> float:
+    """The idle reader's next grace while calls keep coming: doubled, up to the cap, never shorter."""
+    return max(grace, min(2.0 * grace, IDLE_GRACE_MAX_S))
 
 
 class _Pending:
@@ -259,6 +266,9 @@ class Router:
                 quiet_for = time.monotonic() - self._last_active
             if busy or quiet_for < grace:
                 transport.wait_closed(max(IDLE_RECHECK_S, grace) if busy else grace - quiet_for)
+                # calls still come: each of them reads what arrives, so look less often while
+                # they do (a wake-up here can delay a caller's response in the GIL)
+                grace = _longer(grace)
                 continue
             sent_before = self.last_tx
             if not transport.wait_readable(_IDLE_POLL_S):
@@ -266,7 +276,7 @@ class Router:
             elif self._callers or self.last_tx != sent_before:
                 # most likely the response to a call made meanwhile, which its caller reads (or
                 # has read): watch later next time
-                grace = max(grace, min(2.0 * grace, IDLE_GRACE_MAX_S))  # grows to the cap, never shrinks
+                grace = _longer(grace)
             else:
                 grace = IDLE_GRACE_S
                 self.pump()

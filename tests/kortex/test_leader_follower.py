@@ -183,6 +183,36 @@ def test_idle_reader_backs_off_while_calls_come_often(ws):
         assert event.wait(1.0) and got == [Base_pb2.ACTION_END]
 
 
+def test_idle_reader_looks_less_often_while_calls_run_back_to_back(ws):
+    """Calls back to back for 0.4 s: the idle reader, which looks each time whether the calls have
+    stopped, looks less often each time it finds they have not (up to every IDLE_GRACE_MAX_S), so
+    it wakes some 20 times, not every few milliseconds; once the calls stop it watches again and
+    delivers a notification unpumped."""
+    with ws.login("tcp", keepalive_interval=3600.0) as client:
+        got: list[int] = []
+        event = threading.Event()
+        subscribe(client, got, event)
+        looks: list[float] = []
+        transport = client.router.transport
+        wait_closed = transport.wait_closed
+
+        def recording(timeout: float) -> bool:
+            if threading.current_thread().name == "kortex-tcp-rx":
+                looks.append(timeout)
+            return wait_closed(timeout)
+
+        transport.wait_closed = recording
+        end = time.monotonic() + 0.4
+        while time.monotonic() < end:
+            assert client.router.call(GET_ARM_STATE, response_type=Base_pb2.ArmStateInformation) == ARM_STATE
+        n = len(looks)
+        assert n <= 40, f"the idle reader woke {n} times in 0.4 s of calls"
+        assert max(looks) <= router_module.IDLE_GRACE_MAX_S + 1e-9
+        time.sleep(3 * router_module.IDLE_GRACE_MAX_S)  # quiet: it watches again
+        assert ws.publish_action(Base_pb2.ACTION_END) == 1
+        assert event.wait(1.0) and got == [Base_pb2.ACTION_END]
+
+
 @pytest.mark.parametrize("kind", KINDS)
 def test_spin_wait_round_trips_and_gives_up(ws, kind):
     """With a spin budget, fast answers come back; a slow one (beyond the budget) still does."""
