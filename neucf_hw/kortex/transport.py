@@ -10,6 +10,7 @@ be called from any thread. A lost connection raises KortexConnectionError from `
 from __future__ import annotations
 
 import logging
+import os
 import select
 import socket
 import struct
@@ -24,6 +25,7 @@ from .framing import MAX_UDP_DATAGRAM, TcpFrameReader, check_udp, encode_tcp
 log = logging.getLogger(__name__)
 
 _RECV_BYTES = 1 << 16
+_yield_cpu = getattr(os, "sched_yield", lambda: None)
 _WAIT_SLICE_S = interrupts.SLICE_S  # longest a blocking read waits before the deadline (or a Ctrl-C) is looked at again
 
 
@@ -75,7 +77,9 @@ class Transport:
 
         With ``spin`` > 0 the socket is polled without sleeping for up to that long first: on an
         idle machine a thread woken from sleep costs tens of microseconds, more than a reply over
-        loopback takes to arrive.
+        loopback takes to arrive. Between polls the CPU is yielded to any thread waiting for it:
+        the kernel often wakes the peer's thread on the CPU of the thread that sent to it, and it
+        would otherwise wait for the spin to end (its reply then comes after the spin budget).
         """
         sock = self._sock
         if sock is None or self._closed.is_set():
@@ -86,6 +90,7 @@ class Transport:
         if data is None and spin > 0:
             end = time.perf_counter() + min(spin, timeout)
             while data is None and time.perf_counter() < end:
+                _yield_cpu()  # a thread the kernel woke on this CPU (a local server's, say) runs now, not after the spin
                 data = self._recv_now(sock)
         if data is None and timeout > self._wait_slice > 0:
             # one syscall that waits and reads (the socket's SO_RCVTIMEO bounds it); the answer

@@ -222,3 +222,31 @@ def test_spin_wait_round_trips_and_gives_up(ws, kind):
             assert client.router.call(GET_ARM_STATE, response_type=Base_pb2.ArmStateInformation) == ARM_STATE
         slow_read_action(ws, {7: 0.05})
         assert read_action(client, 7).handle.identifier == 7
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_spin_wait_yields_the_cpu_between_polls(ws, kind, monkeypatch):
+    """While it spins, the caller gives the CPU to any thread waiting for it between polls (the
+    server's thread, woken on this CPU, would otherwise wait for the spin to end), and still
+    gets its answer."""
+    from neucf_hw.kortex import transport as transport_module
+
+    yields: list[int] = []
+    caller = threading.get_ident()
+    real_yield = transport_module._yield_cpu
+
+    def counting() -> None:
+        if threading.get_ident() == caller:
+            yields.append(1)
+        real_yield()
+
+    monkeypatch.setattr(transport_module, "_yield_cpu", counting)
+    with ws.login(kind, keepalive_interval=3600.0) as client:
+        client.router.spin_s = 0.02
+        slow_read_action(ws, {7: 0.05})  # slower than the spin: it polls for the whole budget
+        assert read_action(client, 7).handle.identifier == 7
+        assert len(yields) >= 10, f"{len(yields)} yields in a 20 ms spin"
+        client.router.spin_s = 0.0
+        yields.clear()
+        assert client.router.call(GET_ARM_STATE, response_type=Base_pb2.ArmStateInformation) == ARM_STATE
+        assert not yields  # no spin budget: the caller sleeps in the read
