@@ -260,16 +260,21 @@ class Router:
     def _idle_loop(self) -> None:
         """Watch the socket while no caller does: notifications, late responses, a lost connection."""
         transport, grace = self.transport, IDLE_GRACE_S
+        seen: Optional[float] = None  # when the last call ended, as the previous look found it
         while not transport.closed and self.closed_reason is None:
             with self._lock:
                 busy = self._callers or self._leader
-                quiet_for = time.monotonic() - self._last_active
+                active = self._last_active
+            quiet_for = time.monotonic() - active
             if busy or quiet_for < grace:
+                if busy or (seen is not None and active != seen):
+                    # calls keep coming, and each reads what arrives: look less often while they
+                    # do (a wake-up here can hold a caller's response up in the GIL)
+                    grace = _longer(grace)
+                seen = active
                 transport.wait_closed(max(IDLE_RECHECK_S, grace) if busy else grace - quiet_for)
-                # calls still come: each of them reads what arrives, so look less often while
-                # they do (a wake-up here can delay a caller's response in the GIL)
-                grace = _longer(grace)
                 continue
+            seen = None
             sent_before = self.last_tx
             if not transport.wait_readable(_IDLE_POLL_S):
                 grace = IDLE_GRACE_S  # quiet: the calls have stopped

@@ -213,6 +213,30 @@ def test_idle_reader_looks_less_often_while_calls_run_back_to_back(ws):
         assert event.wait(1.0) and got == [Base_pb2.ACTION_END]
 
 
+def test_idle_reader_watches_again_soon_after_a_lone_call(ws):
+    """A lone call after a quiet second does not make the idle reader look less often: before
+    it watches the socket again it waits a few graces in all (the call's response may wake its
+    watch, and the call may still be ending when it looks), not the IDLE_GRACE_MAX_S it grows
+    to while calls keep coming."""
+    with ws.login("tcp", keepalive_interval=3600.0) as client:
+        events: list[tuple[str, float]] = []
+        transport = client.router.transport
+        wait_closed = transport.wait_closed
+
+        def recording(timeout: float) -> bool:
+            if threading.current_thread().name == "kortex-tcp-rx":
+                events.append(("wait", timeout))
+            return wait_closed(timeout)
+
+        transport.wait_closed = recording
+        time.sleep(1.2)  # a watch of a quiet second: the grace is back to IDLE_GRACE_S
+        events.append(("call", 0.0))
+        assert client.router.call(GET_ARM_STATE, response_type=Base_pb2.ArmStateInformation) == ARM_STATE
+        time.sleep(0.1)
+        after = events[events.index(("call", 0.0)) + 1:]
+        assert sum(t for _, t in after) <= 5 * router_module.IDLE_GRACE_S, after
+
+
 @pytest.mark.parametrize("kind", KINDS)
 def test_spin_wait_round_trips_and_gives_up(ws, kind):
     """With a spin budget, fast answers come back; a slow one (beyond the budget) still does."""
