@@ -1,7 +1,9 @@
 #!/usr/bin/env python3
 """Time the experiment set through the real sockets on embedded lockstep emulators (what
 `neucf experiments` does): first one cell's control loop timed without a profiler (wall and CPU
-time per control period, context switches per control step), then profiled (cProfile of the
+time per control period, context switches per control step), then again with each part of a
+control step timed by per-thread CPU clocks (``time.thread_time``: no profiler's own cost, which
+inflates code that makes many small C calls several-fold), then profiled (cProfile of the
 runner's thread, and of the embedded emulator's threads where they serve the lockstep exchange
 and the Kortex requests: they share the process), then the whole set with --jobs 1 and with
 --jobs 2, in one run, with simulated seconds per wall second for each, the CPU time of all its
@@ -50,6 +52,88 @@ EMULATOR_PHASES = {  # the same for the emulator's threads
     ("render.py", "render"): "    of which Renderer.render",
     ("server.py", "_handle"): "Kortex requests (the twist), decode to reply",
 }
+
+# (module, class or None, function, what it is): timed with per-thread CPU clocks, no profiler
+PARTS = (
+    ("neucf_hw.experiments.runner", None, "_control_step", "runner: the control step, all of it"),
+    ("neucf_hw.neucf.controller", "NeuCFController", "step", "  NeuCF controller step"),
+    ("neucf_hw.baseline.cubic", "PolynomialController", "step", "  polynomial controller step"),
+    ("neucf_hw.camera.pipeline", "BeaconPipeline", "process", "  camera detection + tracking"),
+    ("neucf_hw.arm.kortex_arm", "KortexArm", "set_velocity", "  twist, the client's side"),
+    ("neucf_hw.arm.kortex_arm", "KortexArm", "feedback", "  feedback (the sample the exchange brought)"),
+    ("neucf_hw.experiments.world", "EmulatorWorld", "wait", "runner: the lockstep exchange, the client's side"),
+    ("kortex_emulator.scene.clock_socket", None, "answer", "emulator: the lockstep exchange served"),
+    ("kortex_emulator.robot.arm", "ArmSim", "step", "  physics (ArmSim.step)"),
+    ("kortex_emulator.services.cyclic_service", "CyclicService", "feedback", "  BaseCyclic feedback of the new state"),
+    ("kortex_emulator.scene.service", "SceneServicer", "_frame", "  camera frame when due (rendering)"),
+    ("neucf_hw.kortex.server", "KortexServer", "_handle", "emulator: Kortex requests (the twist), decode to reply"),
+)
+
+
+class PartClocks:
+    """The CPU time each part of a control step takes in the thread that runs it (time.thread_time:
+    what a profiler's own cost does not inflate), and each thread's total."""
+
+    def __init__(self) -> None:
+        self.parts: dict[str, list[int]] = {}
+        self.threads: dict[str, int] = {}
+        self._undo: list[tuple[object, str, object]] = []
+
+    def __enter__(self) -> "PartClocks":
+        import importlib
+
+        for module, owner, name, label in PARTS:
+            holder = importlib.import_module(module)
+            holder = getattr(holder, owner) if owner else holder
+            fn = getattr(holder, name)
+            self._undo.append((holder, name, fn))
+            setattr(holder, name, self._timed(label, fn))
+        run = threading.Thread.run
+        self._undo.append((threading.Thread, "run", run))
+        threading.Thread.run = self._thread_timed(run)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for holder, name, fn in reversed(self._undo):
+            setattr(holder, name, fn)
+
+    def _timed(self, label: str, fn):
+        entry = self.parts.setdefault(label, [0, 0])
+
+        def timed(*args, **kwargs):
+            t0 = time.thread_time_ns()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                entry[0] += 1
+                entry[1] += time.thread_time_ns() - t0
+        return timed
+
+    def _thread_timed(self, run):
+        threads = self.threads
+
+        def timed(thread: threading.Thread) -> None:
+            t0 = time.thread_time_ns()
+            try:
+                run(thread)
+            finally:
+                threads[thread.name] = threads.get(thread.name, 0) + time.thread_time_ns() - t0
+        return timed
+
+
+def part_clocks(scenario: str, setup: str) -> None:
+    """One cell with every part of a control step timed by per-thread CPU clocks."""
+    with PartClocks() as clocks:
+        t0 = time.thread_time_ns()
+        _periods, steps, _wall, cpu = _run_cell(scenario, setup)
+        main_ns = time.thread_time_ns() - t0
+    print(f"== the same cell, CPU time per control step of each part, per-thread clocks (no profiler): "
+          f"{1000 * cpu / steps:.3f} ms per step, the whole process")
+    for label, (calls, ns) in clocks.parts.items():
+        print(f"  {ns / steps / 1e6:6.3f} ms/step  {calls:6d} calls  {label}")
+    busiest = sorted(clocks.threads.items(), key=lambda kv: -kv[1])[:3]
+    print("  threads: " + ", ".join(f"{name} {ns / steps / 1e6:.3f}" for name, ns in
+                                    [("runner (main)", main_ns), *busiest]) + " ms/step (a cell's start-up included)")
 
 
 class ThreadProfiles:
@@ -155,6 +239,7 @@ def profile(scenario: str = "switch_1", setup: str = "A") -> None:
           f"{1000 * wall / periods:.2f} ms per period wall, {1000 * cpu / periods:.2f} ms CPU (the whole "
           f"process: runner and emulator); {switches / steps:.1f} context switches per control step (a "
           f"thread wake-up costs tens of microseconds here); load average {load:.1f} -> {os.getloadavg()[0]:.1f}")
+    part_clocks(scenario, setup)
     stats, emulator, periods, wall = _profile_cell(scenario, setup)
     print(f"== profile of the same cell: {periods} periods in {wall:.2f} s wall "
           f"({1000 * wall / max(periods, 1):.2f} ms per period, profilers on)")
