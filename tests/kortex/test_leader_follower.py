@@ -183,6 +183,22 @@ def test_idle_reader_backs_off_while_calls_come_often(ws):
         assert event.wait(1.0) and got == [Base_pb2.ACTION_END]
 
 
+def record_idle_waits(client) -> list[float]:
+    """Wrap the transport's wait_closed to record how long the idle reader waits each time it
+    looks whether the calls have stopped."""
+    waits: list[float] = []
+    transport = client.router.transport
+    wait_closed = transport.wait_closed
+
+    def recording(timeout: float) -> bool:
+        if threading.current_thread().name == f"kortex-{transport.kind}-rx":
+            waits.append(timeout)
+        return wait_closed(timeout)
+
+    transport.wait_closed = recording
+    return waits
+
+
 def test_idle_reader_looks_less_often_while_calls_run_back_to_back(ws):
     """Calls back to back for 0.4 s: the idle reader, which looks each time whether the calls have
     stopped, looks less often each time it finds they have not (up to every IDLE_GRACE_MAX_S), so
@@ -192,16 +208,7 @@ def test_idle_reader_looks_less_often_while_calls_run_back_to_back(ws):
         got: list[int] = []
         event = threading.Event()
         subscribe(client, got, event)
-        looks: list[float] = []
-        transport = client.router.transport
-        wait_closed = transport.wait_closed
-
-        def recording(timeout: float) -> bool:
-            if threading.current_thread().name == "kortex-tcp-rx":
-                looks.append(timeout)
-            return wait_closed(timeout)
-
-        transport.wait_closed = recording
+        looks = record_idle_waits(client)
         end = time.monotonic() + 0.4
         while time.monotonic() < end:
             assert client.router.call(GET_ARM_STATE, response_type=Base_pb2.ArmStateInformation) == ARM_STATE
@@ -219,22 +226,13 @@ def test_idle_reader_watches_again_soon_after_a_lone_call(ws):
     watch, and the call may still be ending when it looks), not the IDLE_GRACE_MAX_S it grows
     to while calls keep coming."""
     with ws.login("tcp", keepalive_interval=3600.0) as client:
-        events: list[tuple[str, float]] = []
-        transport = client.router.transport
-        wait_closed = transport.wait_closed
-
-        def recording(timeout: float) -> bool:
-            if threading.current_thread().name == "kortex-tcp-rx":
-                events.append(("wait", timeout))
-            return wait_closed(timeout)
-
-        transport.wait_closed = recording
+        waits = record_idle_waits(client)
         time.sleep(1.2)  # a watch of a quiet second: the grace is back to IDLE_GRACE_S
-        events.append(("call", 0.0))
+        before = len(waits)
         assert client.router.call(GET_ARM_STATE, response_type=Base_pb2.ArmStateInformation) == ARM_STATE
         time.sleep(0.1)
-        after = events[events.index(("call", 0.0)) + 1:]
-        assert sum(t for _, t in after) <= 5 * router_module.IDLE_GRACE_S, after
+        after = waits[before:]
+        assert sum(after) <= 5 * router_module.IDLE_GRACE_S, after
 
 
 @pytest.mark.parametrize("kind", KINDS)
