@@ -13,6 +13,7 @@ capture; files use index / fps; the emulator uses its own time_s. Unknown option
 from __future__ import annotations
 
 import abc
+import functools
 import glob
 import logging
 import os
@@ -117,6 +118,20 @@ def _positive_int(v: str) -> int:
     if i <= 0:
         raise ValueError(v)
     return i
+
+
+def _four_chars(v: str) -> str:
+    if len(v) != 4:
+        raise ValueError(v)
+    return v
+
+
+def _one_of(*choices: str) -> Callable[[str], str]:
+    def check(v: str) -> str:
+        if v not in choices:
+            raise ValueError(v)
+        return v
+    return check
 
 
 # -- V4L2 ------------------------------------------------------------------------------------
@@ -272,8 +287,7 @@ class VideoFileSource(_Paced, FrameSource):
         self._cap.release()
 
 
-def _open_file(url: str, path: str, query: str) -> FrameSource:
-    opts = _options(url, query, {"fps": _positive_float, "loop": _bool, "realtime": _bool}, FILE_FORM)
+def _open_file(url: str, path: str, opts: dict[str, Any]) -> FrameSource:
     p = Path(path)
     if not p.exists():
         raise SourceError(f"no such file or directory: {p} (from {url!r})")
@@ -418,28 +432,36 @@ class EmulatorSource(FrameSource):
 
 # -- factory ---------------------------------------------------------------------------------
 
-def open_source(url: str) -> FrameSource:
-    """Open a frame source from its URL (see the module docstring for the forms)."""
+def source_factory(url: str) -> Callable[[], FrameSource]:
+    """How ``url`` opens: its form and options are checked here and nothing is opened yet, so a
+    command can refuse a bad source URL before it starts anything or writes a file."""
     parts = urlsplit(url)
     scheme = parts.scheme.lower()
     if scheme == "v4l2":
         if parts.netloc:
             raise ValueError(f"{url!r}: expected {V4L2_FORM} (three slashes)")
         opts = _options(url, parts.query, {"width": _positive_int, "height": _positive_int,
-                                           "fps": _positive_float, "fourcc": str}, V4L2_FORM)
-        return V4L2Source(url, unquote(parts.path), **opts)
+                                           "fps": _positive_float, "fourcc": _four_chars}, V4L2_FORM)
+        return functools.partial(V4L2Source, url, unquote(parts.path), **opts)
     if scheme == "file":
         if parts.netloc not in ("", "localhost"):
             raise ValueError(f"{url!r}: expected {FILE_FORM} (three slashes)")
-        return _open_file(url, unquote(parts.path), parts.query)
+        opts = _options(url, parts.query, {"fps": _positive_float, "loop": _bool, "realtime": _bool}, FILE_FORM)
+        return functools.partial(_open_file, url, unquote(parts.path), opts)
     if scheme == "emulator":
         if not parts.hostname or parts.port is None:
             raise ValueError(f"{url!r}: expected {EMULATOR_FORM}")
-        opts = _options(url, parts.query, {"encoding": str, "mode": str, "timeout_s": _positive_float},
+        opts = _options(url, parts.query, {"encoding": _one_of("jpeg", "png", "raw", "shm"),
+                                           "mode": _one_of("poll", "stream"), "timeout_s": _positive_float},
                         EMULATOR_FORM)
-        return EmulatorSource(url, f"{parts.hostname}:{parts.port}", **opts)
+        return functools.partial(EmulatorSource, url, f"{parts.hostname}:{parts.port}", **opts)
     raise ValueError(f"unknown frame source {url!r}; expected one of: {V4L2_FORM} | {FILE_FORM} | "
                      f"{EMULATOR_FORM}")
+
+
+def open_source(url: str) -> FrameSource:
+    """Open a frame source from its URL (see the module docstring for the forms)."""
+    return source_factory(url)()
 
 
 def read_one(url_or_path: str) -> Frame:

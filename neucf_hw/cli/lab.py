@@ -58,6 +58,55 @@ def prepare_output(args) -> Path:
 
 
 @contextlib.contextmanager
+def output_folder(args, prepare: Callable[[argparse.Namespace], Path] = prepare_output) -> Iterator[Path]:
+    """The folder ``prepare`` makes ready, for the command's body. A command that fails before it
+    keeps anything there (no run, an empty log) takes away what it made, so a failed start leaves
+    no empty run folder behind; a folder with runs or a log that says something stays."""
+    planned = Path(args.out) if args.out else DEFAULT_OUT_BASE
+    made = next((p for p in (planned, *planned.parents) if p.exists()), None)
+    out = prepare(args)
+    try:
+        yield out
+    except BaseException:
+        _take_away_unused(out, stop_at=made)
+        raise
+
+
+def _take_away_unused(out: Path, stop_at: Path | None) -> None:
+    """If the command kept nothing in ``out`` (no trajectory, an empty log), remove the empty log
+    and trajectories folder preparing it made, then the folders it made, up to ``stop_at``, that
+    are empty now; anything else (the user's own files) stays."""
+    log_file, trajectories = out / "neucf.log", out / "trajectories"
+    with contextlib.suppress(OSError):
+        if (log_file.is_file() and log_file.stat().st_size) or (trajectories.is_dir() and any(trajectories.iterdir())):
+            return  # a run was kept, or the log says something: keep it all
+        log_file.unlink(missing_ok=True)
+        if trajectories.is_dir():
+            trajectories.rmdir()
+        folder = out
+        while folder != stop_at and folder.is_dir() and not any(folder.iterdir()):
+            folder.rmdir()  # the folders this command made, from the run's own up
+            folder = folder.parent
+
+
+def check_world_arguments(args) -> None:
+    """Bad input about where to run fails here, before a command opens or writes anything: with an
+    arm, its URL, the camera and calibration it needs, the calibration file read and the camera
+    URL's form checked (the arm and the camera are not opened)."""
+    if not args.arm:
+        return
+    from ..arm import check_arm_url
+    from ..camera.calibration import load_calibration
+    from ..camera.sources import source_factory
+
+    check_arm_url(args.arm)
+    if not (args.camera and args.calib):
+        raise CliError("with an arm, also give --camera SOURCE and --calib FILE (or camera/calib in neucf.yaml)", 2)
+    load_calibration(args.calib)
+    source_factory(args.camera)
+
+
+@contextlib.contextmanager
 def progress_bar(total: int, enabled: bool) -> Iterator[tuple[Callable[[str], None], Callable[[str], None]]]:
     """(step, say): step advances the bar; say prints a line of its own above it (operator prompts)."""
     if not enabled:
@@ -94,9 +143,8 @@ def open_world(args, say: Callable[[str], None]) -> Iterator[object]:
     if args.arm:
         from ..arm import check_arm_url
 
-        url = check_arm_url(args.arm)  # a bad URL fails here, before anything opens
-        if not (args.camera and args.calib):
-            raise CliError("with an arm, also give --camera SOURCE and --calib FILE (or camera/calib in neucf.yaml)", 2)
+        check_world_arguments(args)  # bad input fails here, before anything opens
+        url = check_arm_url(args.arm)
         say(f"neucf: using the arm at {url.redacted()}, camera {args.camera}, calibration {args.calib}")
         world = LabWorld(args.arm, args.camera, args.calib, prompt=say, ask=ask_operator)
         try:

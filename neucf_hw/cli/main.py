@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Iterator, Optional
 
 from .errors import CliError, guarded
-from .lab import add_world_arguments, open_world, positive_int, prepare_output, progress_bar
+from .lab import add_world_arguments, check_world_arguments, open_world, output_folder, positive_int, progress_bar
 
 DEFAULT_SCENARIOS = "static_1,static_2,stop,switch_1,switch_2"
 LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
@@ -83,10 +83,11 @@ def cmd_experiments(args, default_scenarios: str) -> int:
     plan = _plan(args, default_scenarios)
     if args.arm and (args.jobs or 1) > 1:
         raise CliError("--jobs runs several embedded emulators; with a real arm, trials run one at a time", 2)
-    out = prepare_output(args)
-    t0 = time.perf_counter()
+    check_world_arguments(args)  # bad input is refused before the output folder is made
+    t0, out = time.perf_counter(), None
     try:
-        with _log_to_folder(out), progress_bar(plan.trials(), not args.no_progress) as (step, say):
+        with output_folder(args) as out, _log_to_folder(out), \
+                progress_bar(plan.trials(), not args.no_progress) as (step, say):
             if args.arm or getattr(args, "view", False):  # one world: a lab, or a run watched live
                 with open_world(args, say) as world, watch(args, world, plan.trials()) as live:
                     records = run_experiments(live.world, plan, out, progress=step, plots=args.plots,
@@ -98,7 +99,8 @@ def cmd_experiments(args, default_scenarios: str) -> int:
                     raise SystemExit(130) from None
     except SystemExit as stop:  # Ctrl-C, or the page's Stop: the arm was stopped (cli/view.py watch)
         if stop.code == 130:
-            raise CliError(f"interrupted: the completed runs are kept in {out}", 130) from None
+            kept = f"the completed runs are kept in {out}" if out and out.is_dir() else "no run had completed"
+            raise CliError(f"interrupted: {kept}", 130) from None
         raise
     wall = time.perf_counter() - t0
     print(tables_markdown(records))

@@ -83,23 +83,29 @@ def _handler(args) -> int:
         import ray  # noqa: F401
     except ImportError:
         raise CliError('neucf sweep needs Ray: pip install "neucf-hw[sweep]"', 2) from None
-    out = _output(args)
-    return _run(args, spec, out)
+    if args.address:
+        from ..experiments.sweep_ray import check_address
+
+        check_address(args.address)  # a malformed address is refused before the output folder is made
+    return _run(args, spec)
 
 
-def _run(args, spec, out: Path) -> int:
+def _run(args, spec) -> int:
     from ..experiments.sweep import sweep_tasks
     from ..experiments.sweep_ray import run_sweep
-    from .lab import progress_bar
+    from .lab import output_folder, progress_bar
     from .main import _log_to_folder
 
     total = len(sweep_tasks(spec)) * len(spec.controllers)
-    t0 = time.perf_counter()
-    with _log_to_folder(out), progress_bar(total, not args.no_progress) as (step, _say):
-        try:
+    t0, out = time.perf_counter(), None
+    try:
+        with output_folder(args, _output) as out, _log_to_folder(out), \
+                progress_bar(total, not args.no_progress) as (step, _say):
             store = run_sweep(spec, out, str(args.grid), args.address, args.workers, progress=step)
-        except KeyboardInterrupt:
-            raise CliError(f"interrupted: the completed runs are kept in {out}", 130) from None
+    except KeyboardInterrupt:
+        done = out is not None and (out / "sweep.json").is_file()
+        kept = f"the completed runs are kept in {out}" if done else "no run had completed"
+        raise CliError(f"interrupted: {kept}", 130) from None
     _summary(store)
     print(f"{len(store.records)} runs of {len(spec.sets)} parameter sets in {time.perf_counter() - t0:.1f} s wall; "
           f"{len(store.lost)} lost workers (their cells ran again); results in {out}/sweep.json, tables in "

@@ -15,6 +15,7 @@ import logging
 import os
 import socket
 import time
+import warnings
 from collections import Counter, deque
 from typing import Callable, Iterator, Optional
 
@@ -43,6 +44,54 @@ class EmulatorWorker:
         return runs
 
 
+REACH_TIMEOUT_S = 5.0  # how long an explicit cluster address may take to accept a connection
+
+
+def check_address(address: str) -> Optional[tuple[str, int]]:
+    """(host, port) of a cluster address (HEAD:PORT or ray://HEAD:PORT), None for "auto"; a
+    malformed one is refused (ValueError) before anything starts."""
+    if address == "auto":
+        return None
+    scheme, sep, hostport = address.rpartition("://")
+    host, colon, port = hostport.rpartition(":")
+    if (sep and scheme != "ray") or not colon or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ValueError(f"Ray address {address!r}: expected 'auto', HEAD:6379 or ray://HEAD:10001")
+    return host.strip("[]"), int(port)
+
+
+def check_reachable(address: str, timeout_s: float = REACH_TIMEOUT_S) -> None:
+    """Fail at once, with a hint, where nothing answers at a cluster address (HEAD:PORT or
+    ray://HEAD:PORT): Ray itself retries for minutes, printing its own log lines meanwhile."""
+    where = check_address(address)
+    if where is None:
+        return  # Ray reads the address of this machine's cluster and says at once when there is none
+    try:
+        socket.create_connection(where, timeout=timeout_s).close()
+    except OSError as exc:
+        raise ConnectionError(f"nothing answers at the Ray address {address} ({exc.strerror or exc}): "
+                              f"start the cluster's head there (ray start --head) or check the address "
+                              f"and that its port is open from here") from None
+
+
+def _init_ray(address: Optional[str], workers: Optional[int]) -> None:
+    import ray
+
+    if address:
+        check_reachable(address)
+    local = {} if address else {"num_cpus": workers or os.cpu_count() or 1}
+    with warnings.catch_warnings(record=True) as caught:  # Ray's own warnings go to the log, not stderr
+        warnings.simplefilter("always")
+        try:
+            ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False,
+                     **local)
+        except ConnectionError as exc:
+            where = f"the Ray cluster at {address}" if address else "a local Ray"
+            raise ConnectionError(f"could not join {where}: {exc}") from None
+        finally:
+            for w in caught:
+                log.info("ray: %s", w.message)
+
+
 @contextlib.contextmanager
 def ray_session(address: Optional[str], workers: Optional[int]) -> Iterator[int]:
     """Ray for the sweep (a session already open in this process is used as it is); yields the
@@ -51,8 +100,7 @@ def ray_session(address: Optional[str], workers: Optional[int]) -> Iterator[int]
 
     started = not ray.is_initialized()
     if started:
-        local = {} if address else {"num_cpus": workers or os.cpu_count() or 1}
-        ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False, **local)
+        _init_ray(address, workers)
     try:
         yield workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
     finally:
@@ -178,12 +226,12 @@ def run_sweep(spec, out_dir, grid_file: str, address: Optional[str] = None, work
     from .sweep import SweepStore, sweep_tasks
 
     tasks = sweep_tasks(spec)
-    store = SweepStore(out_dir, spec, grid_file)
-    order = PlanOrder(tasks, lambda task, result: store.add(result, task))
-    try:
-        with ray_session(address, workers) as slots:
+    with ray_session(address, workers) as slots:  # a cluster that cannot be joined leaves no results file
+        store = SweepStore(out_dir, spec, grid_file)
+        order = PlanOrder(tasks, lambda task, result: store.add(result, task))
+        try:
             run_on_ray(tasks, slots, order, store, progress, on_dispatch)
-    finally:
-        order.flush()
-        store.finish()
+        finally:
+            order.flush()
+            store.finish()
     return store

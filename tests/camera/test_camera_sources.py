@@ -8,7 +8,7 @@ import pytest
 
 from kortex_emulator.scene.render import Ball, CameraModel, Renderer, Scene
 from neucf_hw.camera.errors import CameraNotFoundError, SourceError
-from neucf_hw.camera.sources import open_source, read_one
+from neucf_hw.camera.sources import open_source, read_one, source_factory
 from neucf_hw.pb import neucf_scene_pb2 as spb
 from neucf_hw.pb import neucf_scene_pb2_grpc as spbg
 
@@ -31,12 +31,27 @@ def test_missing_v4l2_device_names_it_and_lists_present(tmp_path):
     ("v4l2://dev/video0", "three slashes"),
     ("file:///tmp/x.png?speed=2", r"unknown option 'speed'.*file:///path/"),
     ("emulator://127.0.0.1", "emulator://HOST:PORT"),
-    ("emulator://127.0.0.1:1?encoding=gif", "encoding 'gif'"),
+    ("emulator://127.0.0.1:1?encoding=gif", r"bad value 'gif' for option 'encoding'"),
+    ("emulator://127.0.0.1:1?mode=push", r"bad value 'push' for option 'mode'"),
+    ("v4l2:///dev/video0?fourcc=MJ", r"bad value 'MJ' for option 'fourcc'"),
     ("rtsp://camera/stream", "unknown frame source"),
 ])
 def test_bad_urls_show_expected_form(url, match):
     with pytest.raises(ValueError, match=match):
         open_source(url)
+    with pytest.raises(ValueError, match=match):  # the same, found without opening anything
+        source_factory(url)
+
+
+def test_source_factory_checks_the_form_and_opens_nothing(tmp_path):
+    """A command checks its camera URL before it starts (cli.lab.check_world_arguments): the form
+    and options are checked at once, while a missing device or file is found only on opening."""
+    missing = source_factory("v4l2:///dev/video99?width=640&fps=15")
+    with pytest.raises(CameraNotFoundError, match="/dev/video99"):
+        missing()
+    with pytest.raises(SourceError, match="no such file"):
+        source_factory(f"file://{tmp_path}/none.png?loop=1")()
+    source_factory("emulator://127.0.0.1:1?encoding=shm&mode=stream")  # no channel is opened
 
 
 def test_image_directory_and_single_image(tmp_path):

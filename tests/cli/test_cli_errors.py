@@ -186,3 +186,52 @@ def test_a_ctrl_c_that_lands_where_python_cannot_raise_still_interrupts_quietly(
         "sys.exit(guarded(command))\n", signal.SIGINT)
     assert code == 130 and out == "" and err.strip() == "neucf: interrupted", (out, err)
     assert seconds < 3.0  # the callback's sleep ends at the signal; the command does not run on
+
+
+@pytest.mark.parametrize("extra, expect", [
+    ((), "also give --camera"),
+    (("--camera", "v4l2:///dev/video0?fourcc=MJ", "--calib", "{calib}"), "bad value 'MJ' for option 'fourcc'"),
+    (("--camera", "rtsp://cam/stream", "--calib", "{calib}"), "unknown frame source"),
+    (("--camera", "v4l2:///dev/video0", "--calib", "{missing}"), "cannot read calibration file"),
+])
+def test_bad_lab_arguments_are_refused_before_anything_is_made(capsys, tmp_path, monkeypatch, lab_calib,
+                                                              extra, expect) -> None:
+    monkeypatch.chdir(tmp_path)
+    args = [a.format(calib=lab_calib, missing=tmp_path / "none.yaml") for a in extra]
+    code, _, err = run_cli(capsys, "run", "--arm", f"kortex://admin:admin@127.0.0.1:{closed_port()}", *args)
+    assert code == 2 and expect in one_line(err)
+    assert "trial/s" not in err  # refused before the progress bar started
+    assert list(tmp_path.iterdir()) == []  # no ./neucf_out, no run folder
+
+
+def test_a_failed_start_leaves_no_empty_run_folder_and_the_users_files_alone(capsys, emulator, lab_calib,
+                                                                           tmp_path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    url = f"kortex://admin:admin@127.0.0.1:{closed_port()}?udp_port=0&retries=0&connection_timeout_ms=500"
+    lab = ("--arm", url, "--camera", f"emulator://127.0.0.1:{emulator.scene_port}", "--calib", str(lab_calib),
+           "--no-progress")
+    code, _, err = run_cli(capsys, "run", *lab)
+    assert code == 1 and "refused" in one_line(err).lower()
+    assert not (tmp_path / "neucf_out").exists()
+    code, _, err = run_cli(capsys, "experiments", *lab, "--out", str(tmp_path / "new" / "set"))
+    assert code == 1 and not (tmp_path / "new").exists()
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("keep me")
+    code, _, err = run_cli(capsys, "run", *lab, "--out", str(mine))
+    assert code == 1 and [p.name for p in mine.iterdir()] == ["notes.txt"]
+    assert (mine / "notes.txt").read_text() == "keep me"
+
+
+def test_sweep_refuses_a_bad_cluster_address_at_once_and_makes_no_folder(capsys, tmp_path, monkeypatch) -> None:
+    pytest.importorskip("ray")
+    monkeypatch.chdir(tmp_path)
+    grid = REPO / "examples" / "sweep_small.yaml"
+    code, _, err = run_cli(capsys, "sweep", str(grid), "--address", "http://head:1", "--no-progress")
+    assert code == 2 and "expected 'auto', HEAD:6379 or ray://HEAD:10001" in one_line(err)
+    t0 = time.monotonic()
+    code, _, err = run_cli(capsys, "sweep", str(grid), "--address", f"ray://127.0.0.1:{closed_port()}",
+                           "--out", str(tmp_path / "sw"), "--no-progress")
+    assert code == 1 and "nothing answers at the Ray address" in one_line(err)
+    assert time.monotonic() - t0 < 60  # not Ray's own minutes of retries
+    assert list(tmp_path.iterdir()) == []
