@@ -234,15 +234,20 @@ class MarkerSample:
     frames: int
 
 
+def check_frames(frames: int) -> int:
+    """Frames per point: at least one."""
+    if frames < 1:
+        raise ValueError(f"frames per point must be at least 1, got {frames}")
+    return frames
+
+
 class MarkerSampler:
     """Reads a few fresh frames and takes the median of the marker's table-plane point. Frames a
     live camera queued while the arm was still moving are dropped first (``discard_queued``)."""
 
     def __init__(self, source: FrameSource, calib: Calibration, config: MarkerConfig = MarkerConfig(),
                  frames: int = FRAMES_PER_POINT) -> None:
-        if frames < 1:
-            raise ValueError(f"frames per point must be at least 1, got {frames}")
-        self.source, self.calib, self.frames = source, calib, frames
+        self.source, self.calib, self.frames = source, calib, check_frames(frames)
         self.detector = MarkerDetector(calib, config)
 
     def image(self) -> np.ndarray:

@@ -221,6 +221,12 @@ def check_numbers(args: argparse.Namespace) -> None:
         value = getattr(args, name)
         if not (np.isfinite(value) and value > 0):
             raise UsageError(f"--{name.replace('_', '-')} {value} must be a positive number")
+    from ..camera.arm_calibration import check_frames
+
+    try:
+        check_frames(args.frames)  # MarkerSampler checks it too, but only once the camera is open
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def run(args: argparse.Namespace, out: TextIO, ask: Callable[[str], str]) -> int:
@@ -229,8 +235,8 @@ def run(args: argparse.Namespace, out: TextIO, ask: Callable[[str], str]) -> int
     check_numbers(args)
     setup = load_setup(args.calib, out)
     try:
+        plan = make_plan(setup, args)  # from the file and the arguments alone: bad input fails before any device opens
         print(f"camera: {open_devices(setup, args, args.calib)}", file=out)
-        plan = make_plan(setup, args)
         if args.check:
             try:
                 scale, source = check_plane_scale(setup.calib, setup.block, args.marker_height_cm)

@@ -81,14 +81,16 @@ def cmd_experiments(args, default_scenarios: str) -> int:
     from .view import watch
 
     plan = _plan(args, default_scenarios)
-    if args.arm and (args.jobs or 1) > 1:
-        raise CliError("--jobs runs several embedded emulators; with a real arm, trials run one at a time", 2)
+    paced = bool(getattr(args, "pace", None))  # paced (or watched) runs share one world, in order
+    if (args.arm or paced) and (args.jobs or 1) > 1:
+        raise CliError("--jobs runs several embedded emulators as fast as they go; with a real arm or --pace, "
+                       "trials run one at a time", 2)
     check_world_arguments(args)  # bad input is refused before the output folder is made
     t0, out = time.perf_counter(), None
     try:
         with output_folder(args) as out, _log_to_folder(out), \
                 progress_bar(plan.trials(), not args.no_progress) as (step, say):
-            if args.arm or getattr(args, "view", False):  # one world: a lab, or a run watched live
+            if args.arm or paced or getattr(args, "view", False):  # one world: a lab, a paced run or one watched
                 with open_world(args, say) as world, watch(args, world, plan.trials()) as live:
                     records = run_experiments(live.world, plan, out, progress=step, plots=args.plots,
                                               observer=live.observer)

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from typing import Any, Iterator, Optional
 
 from ..experiments.scenarios import DEFAULT_START_CM, BeaconEvent, Expected, Scenario, Setup
+from .lab import non_negative_float, port_number
 
 PLAY_TIME_LIMIT_S = 3600.0
 # A trial ends once the controller has reached or stopped and every scripted event is done; one
@@ -35,10 +36,11 @@ def add_view_options(p: argparse.ArgumentParser, default_view: bool = False) -> 
         p.add_argument("--view", action="store_true", help="serve the live page while the run plays")
     p.add_argument("--view-host", default="127.0.0.1",
                    help="address the page is served on (default 127.0.0.1; any other needs a token)")
-    p.add_argument("--view-port", type=int, default=8765, help="port of the page (default 8765; 0: any free port)")
+    p.add_argument("--view-port", type=port_number, default=8765,
+                   help="port of the page (default 8765; 0: any free port)")
     p.add_argument("--view-token", help="token the page asks for (default: none on loopback, a random one elsewhere)")
     p.add_argument("--view-wait", action="store_true", help="start the run only once a page is open")
-    p.add_argument("--pace", type=float, default=None,
+    p.add_argument("--pace", type=non_negative_float, default=None,
                    help="emulated seconds per wall second in lockstep (default 1 with the view, else as fast as "
                         "possible; 0: as fast as possible)")
 
@@ -82,9 +84,7 @@ def watch(args: argparse.Namespace, world: Any, trials_total: Optional[int] = No
 
     viewing = bool(getattr(args, "view", False))
     pace = getattr(args, "pace", None)
-    pace = (1.0 if viewing else None) if pace is None else pace
-    if pace is not None and pace < 0:
-        raise SystemExit(f"neucf: --pace {pace} must be >= 0")
+    pace = (1.0 if viewing else None) if pace is None else pace  # >= 0: lab.non_negative_float
     if not isinstance(world, EmulatorWorld):
         pace = None  # the lab runs in real time anyway
     live = Live(world, None, None)

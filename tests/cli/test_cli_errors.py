@@ -235,3 +235,38 @@ def test_sweep_refuses_a_bad_cluster_address_at_once_and_makes_no_folder(capsys,
     assert code == 1 and "nothing answers at the Ray address" in one_line(err)
     assert time.monotonic() - t0 < 60  # not Ray's own minutes of retries
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("argv, expect", [
+    (["run", "--pace", "-1"], "argument --pace: must be a finite number >= 0, got -1"),
+    (["run", "--pace", "nan"], "argument --pace: must be a finite number >= 0, got nan"),
+    (["run", "--view", "--view-port", "99999"], "argument --view-port: port 99999 is not in 0..65535"),
+    (["view", "--view-port", "x"], "argument --view-port: 'x' is not a port number"),
+])
+def test_bad_numbers_are_refused_as_the_arguments_are_read(capsys, tmp_path, monkeypatch, argv, expect) -> None:
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as ex:
+        neucf(argv)
+    err = capsys.readouterr().err
+    assert ex.value.code == 2 and expect in err and "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_pace_with_several_jobs_is_refused(capsys, tmp_path) -> None:
+    code, _, err = run_cli(capsys, "run", "--pace", "1", "--jobs", "2", "--out", str(tmp_path / "o"))
+    assert code == 2 and "with a real arm or --pace, trials run one at a time" in one_line(err)
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("option, expect", [
+    (("--speed-cm-s", "100"), "calibration speed 100.0 cm/s must be in (0, 10]"),
+    (("--speed-cm-s", "nan"), "calibration speed nan cm/s must be in (0, 10]"),
+    (("--plane-z-m", "inf"), "safe box height inf m"),
+    (("--frames", "0"), "frames per point must be at least 1"),
+])
+def test_calibrate_arm_refuses_a_bad_plan_before_any_device_opens(capsys, lab_calib, option, expect) -> None:
+    """Nothing answers at the camera's or the arm's address: the plan's numbers are refused first."""
+    code, _, err = run_cli(capsys, "calibrate-arm", "--arm", f"kortex://admin:admin@127.0.0.1:{closed_port()}",
+                           "--camera", f"emulator://127.0.0.1:{closed_port()}", "--calib", str(lab_calib),
+                           *option, "--yes")
+    assert code == 2 and expect in one_line(err)

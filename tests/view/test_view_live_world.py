@@ -108,3 +108,22 @@ def test_scripted_edits_of_beacons_the_viewer_removed_are_skipped(caplog):
     inner.error = RpcError(grpc.StatusCode.INVALID_ARGUMENT)
     with pytest.raises(grpc.RpcError):
         live.apply(BeaconEvent(3.0, "move", 2, position_cm=(99.0, 20.0)))
+
+
+def test_pace_without_the_view_holds_the_run_to_wall_time(tmp_path, capsys):
+    """`neucf run --pace P` without --view (README, Watching live) runs at P emulated s per wall s,
+    in one world, with the numbers of the unpaced run (lockstep)."""
+    import json
+
+    from neucf_hw.cli.main import main as neucf
+
+    runs = {}
+    for name, pace in (("paced", ["--pace", "8"]), ("fast", [])):
+        code = neucf(["run", "--setups", "A", "--plots", "none", "--no-progress", "--out", str(tmp_path / name), *pace])
+        assert code == 0, capsys.readouterr().err
+        runs[name] = json.loads((tmp_path / name / "results.json").read_text())
+    for rec in runs["paced"]:
+        assert rec["wall_s"] >= 0.9 * rec["duration_s"] / 8, rec  # at most MAX_LAG early
+    drop = ("wall_s",)
+    assert [{k: v for k, v in r.items() if k not in drop} for r in runs["paced"]] == \
+        [{k: v for k, v in r.items() if k not in drop} for r in runs["fast"]]
