@@ -94,7 +94,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         emulator.start()
     except OSError as exc:
-        print(f"kortex-emulator: cannot start: {exc}", file=sys.stderr)
+        print(f"kortex-emulator: cannot start: {exc.strerror or exc}; another emulator there? pick free ports "
+              f"with --port, --udp-port, --scene-port (0: any free one)", file=sys.stderr)
         return 1
     scene = f", scene gRPC on {cfg.host}:{emulator.scene_port}" if emulator.scene_port else ""
     log.info("serving %s%s; Ctrl-C to stop", emulator.url, scene)

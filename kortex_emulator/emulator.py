@@ -53,10 +53,20 @@ class Emulator:
         self.stall_log.record("physics", held, f"{steps} steps")
 
     def start(self) -> "Emulator":
+        """Serve; a port that cannot be bound (OSError naming it) stops whatever had started."""
         if self.stall_log is not None:
             self.stall_log.install_gc_timing()
             self.core.clock.on_batch = self._physics_batch
         self.server.start()
+        try:
+            self._start_rest()
+        except BaseException:
+            self.stop()
+            raise
+        log.info("Gen3-lite emulator ready: %s (%s)", self.url, "lockstep" if self.config.lockstep else "real time")
+        return self
+
+    def _start_rest(self) -> None:
         self.core.start()
         if self.config.scene_port is not None:
             from .scene.service import serve_scene
@@ -69,8 +79,6 @@ class Emulator:
 
                 self._clock_socket = ClockSocket(self._scene_servicer.advance, self.config.host)
                 self._scene_servicer.clock_port = self._clock_socket.port
-        log.info("Gen3-lite emulator ready: %s (%s)", self.url, "lockstep" if self.config.lockstep else "real time")
-        return self
 
     @property
     def port(self) -> int:

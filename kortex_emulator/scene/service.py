@@ -4,7 +4,6 @@ from __future__ import annotations
 import logging
 import math
 import threading
-from concurrent import futures
 from typing import Callable, Optional
 
 import grpc
@@ -12,6 +11,7 @@ import numpy as np
 from google.protobuf.message import Message
 
 from neucf_hw.frame_ring import FrameRing
+from neucf_hw.grpc_server import bind, new_server
 from neucf_hw.pb import neucf_scene_pb2 as pb
 from neucf_hw.pb import neucf_scene_pb2_grpc as pb_grpc
 
@@ -177,12 +177,10 @@ class SceneServicer(pb_grpc.SceneServicer):
 
 def serve_scene(core, scene: SceneModel, host: str, port: int,
                 feedback: Optional[Callable[[], Message]] = None) -> tuple[grpc.Server, int, SceneServicer]:
-    server = grpc.server(futures.ThreadPoolExecutor(max_workers=8, thread_name_prefix="scene"))
+    server = new_server("scene")
     servicer = SceneServicer(core, scene, feedback)
     pb_grpc.add_SceneServicer_to_server(servicer, server)
-    bound = server.add_insecure_port(f"{host}:{port}")
-    if bound == 0:
-        raise OSError(f"cannot bind the scene service to {host}:{port}")
+    bound = bind(server, host, port, "the scene service")
     server.start()
     log.info("scene service on %s:%d", host, bound)
     return server, bound, servicer

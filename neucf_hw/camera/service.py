@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import logging
 import threading
-from concurrent import futures
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
@@ -25,6 +24,7 @@ from .calibration import Calibration, load_calibration
 from .detect import DetectorConfig
 from .errors import CameraError
 from .pipeline import BeaconPipeline, Observation
+from ..grpc_server import bind, new_server
 from .sources import FrameSource, open_source
 from .tracking import TrackerConfig
 
@@ -164,12 +164,13 @@ def serve(source_url: str | FrameSource, calib: Calibration | str | Path, port: 
         raise ValueError(f"source frames are {source.width}x{source.height} but the calibration was made "
                          f"at {cal.resolution[0]}x{cal.resolution[1]}")
     service = CameraService(source, cal, detector, tracker)
-    server = grpc.server(futures.ThreadPoolExecutor(max_workers=8, thread_name_prefix="camera-rpc"))
+    server = new_server("camera-rpc")
     pbg.add_CameraServicer_to_server(service, server)
-    bound = server.add_insecure_port(f"{host}:{port}")
-    if bound == 0:
+    try:
+        bound = bind(server, host, port, "the camera service")
+    except OSError as exc:
         source.close()
-        raise CameraError(f"cannot listen on {host}:{port}")
+        raise CameraError(exc.strerror) from None
     server.start()
     service.start()
     log.info("camera service on %s:%d, source %s", host, bound, source.url)

@@ -149,6 +149,20 @@ def _rx_timestamp(ancdata: list, default: float) -> float:
     return default
 
 
+def _bound(kind: int, host: str, port: int) -> socket.socket:
+    """A socket bound to (host, port); a failure names the address (OSError, errno kept)."""
+    sock = socket.socket(socket.AF_INET, kind)
+    if kind == socket.SOCK_STREAM:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        sock.bind((host, port))
+    except OSError as exc:
+        sock.close()
+        what = "tcp" if kind == socket.SOCK_STREAM else "udp"
+        raise OSError(exc.errno, f"cannot bind {what} {host}:{port}: {exc.strerror or exc}") from None
+    return sock
+
+
 class KortexServer:
     """TCP + UDP front end. ``start()`` binds; ports of 0 pick free ones."""
 
@@ -170,16 +184,18 @@ class KortexServer:
 
     # ----------------------------------------------------------------- control
     def start(self) -> "KortexServer":
-        tcp = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-        tcp.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        tcp.bind((self.host, self._tcp_port))
-        tcp.listen(16)
-        self._tcp = tcp
+        tcp = _bound(socket.SOCK_STREAM, self.host, self._tcp_port)
+        udp = None
+        try:
+            tcp.listen(16)
+            if self._udp_port is not None:
+                udp = _bound(socket.SOCK_DGRAM, self.host, self._udp_port)
+        except OSError:
+            tcp.close()  # a port in use leaves nothing half-started behind
+            raise
+        self._tcp, self._udp = tcp, udp
         self._spawn(self._accept_loop, "kortex-accept")
-        if self._udp_port is not None:
-            udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            udp.bind((self.host, self._udp_port))
-            self._udp = udp
+        if udp is not None:
             self._spawn(self._udp_loop, "kortex-udp")
         log.info("serving Kortex on tcp://%s:%d%s", self.host, self.tcp_port,
                  f" and udp://{self.host}:{self.udp_port}" if self._udp else "")
