@@ -29,7 +29,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ..arm.table import TableFrame
+from ..geometry import TableFrame
 from ..datafile import read_data_file, write_atomic
 from .errors import CalibrationError
 from ..geometry import BALL_DIAMETER_CM, TABLE_SIZE_CM
