@@ -249,6 +249,8 @@ def _color_args(p: argparse.ArgumentParser) -> None:
 
 def add_arguments(subparsers: Any) -> None:
     """Add `calibrate`, `detect` and `camera serve` to an argparse subparsers object."""
+    from ..cli.lab import port_number
+
     p = subparsers.add_parser("calibrate", help="camera -> table calibration from 3 or 4 table corners")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--source", help="frame source URL (v4l2:///dev/video0, file:///..., emulator://...)")
@@ -276,7 +278,7 @@ def add_arguments(subparsers: Any) -> None:
     s = sub.add_parser("serve", help="stream beacon states over gRPC")
     s.add_argument("--source", required=True, help="frame source URL")
     s.add_argument("--calib", required=True, type=Path, help="calibration file")
-    s.add_argument("--port", type=int, default=50061)
+    s.add_argument("--port", type=port_number, default=50061, help="gRPC port (default 50061; 0: any free port)")
     s.add_argument("--host", default="127.0.0.1")
     _color_args(s)
     s.set_defaults(handler=_cmd_serve)

@@ -242,6 +242,8 @@ def test_sweep_refuses_a_bad_cluster_address_at_once_and_makes_no_folder(capsys,
     (["run", "--pace", "nan"], "argument --pace: must be a finite number >= 0, got nan"),
     (["run", "--view", "--view-port", "99999"], "argument --view-port: port 99999 is not in 0..65535"),
     (["view", "--view-port", "x"], "argument --view-port: 'x' is not a port number"),
+    (["camera", "serve", "--source", "file:///x.png", "--calib", "c.yaml", "--port", "99999"],
+     "argument --port: port 99999 is not in 0..65535"),
 ])
 def test_bad_numbers_are_refused_as_the_arguments_are_read(capsys, tmp_path, monkeypatch, argv, expect) -> None:
     monkeypatch.chdir(tmp_path)
