@@ -242,9 +242,7 @@ class ImageFilesSource(_Paced, FrameSource):
     def _load(self, k: int) -> np.ndarray:
         if k in self._cache:
             return self._cache[k]
-        img = cv2.imread(str(self.paths[k]), cv2.IMREAD_COLOR)
-        if img is None:
-            raise SourceError(f"cannot read image {self.paths[k]}")
+        img = read_image(self.paths[k])
         if len(self.paths) <= 64:  # small sets stay in memory (looping without disk reads)
             self._cache[k] = img
         return img
@@ -464,13 +462,21 @@ def open_source(url: str) -> FrameSource:
     return source_factory(url)()
 
 
+def read_image(path: str | Path) -> np.ndarray:
+    """A BGR image file; a missing file is said as such (before OpenCV, which would print its own
+    warning line to stderr beside the error)."""
+    if not Path(path).is_file():
+        raise SourceError(f"no such image file: {path}")
+    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if img is None:
+        raise SourceError(f"cannot read image {path} (not an image file OpenCV can decode)")
+    return img
+
+
 def read_one(url_or_path: str) -> Frame:
     """First frame of a source URL, or of an image file given as a plain path."""
     if "://" not in url_or_path:
-        img = cv2.imread(url_or_path, cv2.IMREAD_COLOR)
-        if img is None:
-            raise SourceError(f"cannot read image {url_or_path}")
-        return Frame(img, 0.0, 0)
+        return Frame(read_image(url_or_path), 0.0, 0)
     with open_source(url_or_path) as src:
         f = src.read()
     if f is None:

@@ -272,3 +272,18 @@ def test_calibrate_arm_refuses_a_bad_plan_before_any_device_opens(capsys, lab_ca
                            "--camera", f"emulator://127.0.0.1:{closed_port()}", "--calib", str(lab_calib),
                            *option, "--yes")
     assert code == 2 and expect in one_line(err)
+
+
+@pytest.mark.parametrize("argv, expect", [
+    (["detect", "--image", "{tmp}/missing.png", "--calib", "calib/example.yaml"], "no such image file: {tmp}/missing.png"),
+    (["calibrate", "--image", "calib/example.yaml", "--auto", "--out", "{tmp}/c.yaml"],
+     "cannot read image calib/example.yaml (not an image file OpenCV can decode)"),
+])
+def test_an_image_that_cannot_be_read_is_one_line_on_the_real_stderr(tmp_path, argv, expect) -> None:
+    """In a process of its own: OpenCV's own warnings go to file descriptor 2, which capsys does not see."""
+    words = [w.format(tmp=tmp_path) for w in argv]
+    done = subprocess.run([sys.executable, "-m", "neucf_hw.cli.main", *words], cwd=REPO, capture_output=True,
+                          text=True, timeout=120, env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert done.returncode == 1 and done.stdout == ""
+    assert done.stderr.strip().splitlines() == [f"neucf: {expect.format(tmp=tmp_path)}"]
+    assert not (tmp_path / "c.yaml").exists()
