@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import logging
+import os
 import sys
 import time
 from pathlib import Path
@@ -35,9 +36,24 @@ def _setup_logging(level: str) -> None:
     if not isinstance(numeric, int):
         raise CliError(f"--log-level {level!r} is not one of DEBUG, INFO, WARNING, ERROR", 2)
     logging.basicConfig(level=numeric, format=LOG_FORMAT)
+    _opencv_speaks_at(numeric)
     for h in logging.getLogger().handlers:  # the console shows the level asked for, even when
         if h.level == logging.NOTSET:  # a run folder's log takes more
             h.setLevel(numeric)
+
+
+def _opencv_speaks_at(level: int) -> None:
+    """OpenCV writes its own warnings to stderr (a camera that will not open gives one beside our
+    one-line error): they show at --log-level DEBUG only, here and in the worker processes."""
+    quiet = level > logging.DEBUG
+    os.environ["OPENCV_LOG_LEVEL"] = "ERROR" if quiet else "INFO"  # for processes started from here
+    try:
+        import cv2
+
+        logs = cv2.utils.logging
+        logs.setLogLevel(logs.LOG_LEVEL_ERROR if quiet else logs.LOG_LEVEL_INFO)
+    except (ImportError, AttributeError):  # pragma: no cover - an OpenCV without its logging module
+        pass
 
 
 @contextlib.contextmanager

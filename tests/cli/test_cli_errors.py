@@ -278,8 +278,10 @@ def test_calibrate_arm_refuses_a_bad_plan_before_any_device_opens(capsys, lab_ca
     (["detect", "--image", "{tmp}/missing.png", "--calib", "calib/example.yaml"], "no such image file: {tmp}/missing.png"),
     (["calibrate", "--image", "calib/example.yaml", "--auto", "--out", "{tmp}/c.yaml"],
      "cannot read image calib/example.yaml (not an image file OpenCV can decode)"),
+    (["calibrate", "--source", "v4l2:///dev/null", "--auto", "--out", "{tmp}/c.yaml"],  # OpenCV warns on its own
+     "cannot open camera /dev/null with V4L2 (busy, or no permission?)"),
 ])
-def test_an_image_that_cannot_be_read_is_one_line_on_the_real_stderr(tmp_path, argv, expect) -> None:
+def test_a_frame_that_cannot_be_read_is_one_line_on_the_real_stderr(tmp_path, argv, expect) -> None:
     """In a process of its own: OpenCV's own warnings go to file descriptor 2, which capsys does not see."""
     words = [w.format(tmp=tmp_path) for w in argv]
     done = subprocess.run([sys.executable, "-m", "neucf_hw.cli.main", *words], cwd=REPO, capture_output=True,
