@@ -11,6 +11,8 @@ from __future__ import annotations
 import asyncio
 import json
 import logging
+import os
+import socket
 import threading
 import time
 from dataclasses import dataclass, field
@@ -181,15 +183,33 @@ class ViewServer:
         self._thread: Optional[threading.Thread] = None
 
     def start(self, timeout_s: float = 10.0) -> "ViewServer":
-        self._thread = threading.Thread(target=self._server.run, name="neucf-view", daemon=True)
+        sock = self._listen()
+        self._thread = threading.Thread(target=self._server.run, kwargs={"sockets": [sock]}, name="neucf-view",
+                                        daemon=True)
         self._thread.start()
         deadline = time.monotonic() + timeout_s
         while not self._server.started:
             if not self._thread.is_alive() or time.monotonic() > deadline:
-                raise OSError(f"cannot serve the view on {self.settings.host}:{self.settings.port} "
-                              "(port in use? choose another with --view-port, or 0 for any free port)")
+                self.stop()
+                sock.close()
+                raise OSError(f"the view on {self.settings.host}:{self.settings.port} did not start")
             time.sleep(0.01)
         return self
+
+    def _listen(self) -> socket.socket:
+        """The page's socket, bound here so that a port in use is one clear error (uvicorn would log
+        its own line about it first)."""
+        host, port = self.settings.host, self.settings.port
+        try:
+            family = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)[0][0]
+        except socket.gaierror as exc:
+            raise OSError(f"cannot serve the view on {host}: {exc.strerror} (check --view-host)") from None
+        try:
+            return socket.create_server((host, port), family=family)
+        except OSError as exc:
+            reason = os.strerror(exc.errno) if exc.errno else str(exc)
+            raise OSError(f"cannot serve the view on {host}:{port}: {reason} (choose another with --view-port, "
+                          f"or 0 for any free port)") from None
 
     @property
     def port(self) -> int:

@@ -175,3 +175,19 @@ def test_serving_off_loopback_needs_a_token():
     ViewSettings(host="0.0.0.0", token="t").validate()
     with pytest.raises(ValueError, match="tick_hz"):
         ViewSettings(tick_hz=0).validate()
+
+
+def test_a_view_port_in_use_is_one_clear_error_and_the_server_starts_on_a_free_one(caplog) -> None:
+    import socket
+
+    from neucf_hw.view.server import ViewServer
+
+    app = create_app(Hub(), ViewControls(), ViewSettings(port=0))
+    with socket.create_server(("127.0.0.1", 0)) as taken:
+        port = taken.getsockname()[1]
+        with pytest.raises(OSError, match=rf"cannot serve the view on 127.0.0.1:{port}: Address already in use "
+                                          r"\(choose another with --view-port, or 0 for any free port\)$"):
+            ViewServer(app, ViewSettings(port=port)).start()
+    assert not [r for r in caplog.records if r.name.startswith("uvicorn")]  # said once, by us
+    with ViewServer(app, ViewSettings(port=0)) as server:
+        assert server.port > 0 and server.url == f"http://127.0.0.1:{server.port}/"
