@@ -67,6 +67,25 @@ def port_number(text: str) -> int:
     return value
 
 
+def beacon_id(text: str) -> int:
+    """A beacon id as the scene service takes it (an unsigned 32-bit number)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if not 0 <= value < 2**32:
+        raise argparse.ArgumentTypeError(f"beacon id {value} is not in 0..{2**32 - 1}")
+    return value
+
+
+def host_port(text: str) -> str:
+    """HOST:PORT of a service (the port 1..65535)."""
+    host, sep, port = text.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) <= 65535:
+        raise argparse.ArgumentTypeError(f"{text!r} is not HOST:PORT (a port 1..65535)")
+    return text
+
+
 def prepare_output(args) -> Path:
     """The run's output folder: --out (refused if it holds another set, unless --force), or a new
     time-stamped sub-folder of ./neucf_out."""

@@ -17,13 +17,14 @@ import sys
 from typing import Any
 
 from ..scene.client import DEFAULT_SCENE_TARGET, KINDS, SceneClient, SceneClientError
+from .lab import beacon_id, host_port
 
 
 def add_arguments(sub: Any) -> None:
     p = sub.add_parser("scene", help="place, move, remove or list balls on the emulator's table",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("--scene", default=os.environ.get("NEUCF_SCENE", DEFAULT_SCENE_TARGET),
+    common.add_argument("--scene", type=host_port, default=os.environ.get("NEUCF_SCENE", DEFAULT_SCENE_TARGET),
                         help=f"scene service HOST:PORT (default $NEUCF_SCENE or {DEFAULT_SCENE_TARGET})")
     actions = p.add_subparsers(dest="scene_action", required=True, metavar="{list,place,move,remove}")
     ls = actions.add_parser("list", parents=[common], help="the beacons on the table")
@@ -32,13 +33,13 @@ def add_arguments(sub: Any) -> None:
     place.add_argument("kind", choices=sorted(KINDS))
     place.add_argument("x", type=float, help="x in the table frame W, cm")
     place.add_argument("y", type=float, help="y in the table frame W, cm")
-    place.add_argument("--id", type=int, default=0, help="beacon id (default: the scene picks one)")
+    place.add_argument("--id", type=beacon_id, default=0, help="beacon id (default 0: the scene picks one)")
     move = actions.add_parser("move", parents=[common], help="move ball ID to W (X, Y) cm")
-    move.add_argument("id", type=int)
+    move.add_argument("id", type=beacon_id)
     move.add_argument("x", type=float)
     move.add_argument("y", type=float)
     remove = actions.add_parser("remove", parents=[common], help="remove ball ID")
-    remove.add_argument("id", type=int)
+    remove.add_argument("id", type=beacon_id)
     p.set_defaults(func=cmd_scene)
 
 

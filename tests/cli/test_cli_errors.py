@@ -244,6 +244,9 @@ def test_sweep_refuses_a_bad_cluster_address_at_once_and_makes_no_folder(capsys,
     (["view", "--view-port", "x"], "argument --view-port: 'x' is not a port number"),
     (["camera", "serve", "--source", "file:///x.png", "--calib", "c.yaml", "--port", "99999"],
      "argument --port: port 99999 is not in 0..65535"),
+    (["scene", "list", "--scene", "abc"], "argument --scene: 'abc' is not HOST:PORT (a port 1..65535)"),
+    (["scene", "place", "target", "10", "10", "--id", "-1"], "argument --id: beacon id -1 is not in 0..4294967295"),
+    (["scene", "remove", "4294967296"], "argument id: beacon id 4294967296 is not in 0..4294967295"),
 ])
 def test_bad_numbers_are_refused_as_the_arguments_are_read(capsys, tmp_path, monkeypatch, argv, expect) -> None:
     monkeypatch.chdir(tmp_path)
