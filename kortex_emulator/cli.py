@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import errno
 import gc
 import logging
 import signal
@@ -27,7 +28,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--user", action="append", metavar="NAME:PASSWORD", help="accepted credentials (default admin:admin)")
     p.add_argument("--stall-ms", type=float,
                    help="log UDP replies, physics batches and GC pauses longer than this many ms (default 0: off)")
-    p.add_argument("--log-level", default="INFO", help="DEBUG, INFO, WARNING (default INFO)")
+    p.add_argument("--log-level", default="INFO", type=str.upper, choices=("DEBUG", "INFO", "WARNING", "ERROR"),
+                   help="DEBUG, INFO (default), WARNING or ERROR")
     return p
 
 
@@ -76,7 +78,7 @@ def release_gc() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    logging.basicConfig(level=getattr(logging, args.log_level.upper(), logging.INFO),
+    logging.basicConfig(level=getattr(logging, args.log_level),
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     log = logging.getLogger("kortex-emulator")
     from .emulator import Emulator
@@ -94,8 +96,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         emulator.start()
     except OSError as exc:
-        print(f"kortex-emulator: cannot start: {exc.strerror or exc}; another emulator there? pick free ports "
-              f"with --port, --udp-port, --scene-port (0: any free one)", file=sys.stderr)
+        hint = ("another emulator there? pick free ports with --port, --udp-port, --scene-port (0: any free one)"
+                if exc.errno == errno.EADDRINUSE else "check --host")
+        print(f"kortex-emulator: cannot start: {exc.strerror or exc}; {hint}", file=sys.stderr)
         return 1
     scene = f", scene gRPC on {cfg.host}:{emulator.scene_port}" if emulator.scene_port else ""
     log.info("serving %s%s; Ctrl-C to stop", emulator.url, scene)

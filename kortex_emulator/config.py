@@ -107,6 +107,8 @@ class EmulatorConfig:
             raise ValueError(f"{source}: stall_ms {self.stall_ms} must be in [0, 10000] (0: no stall log)")
         if not self.credentials:
             raise ValueError(f"{source}: credentials must name at least one user")
+        if any(not isinstance(name, str) or not name.strip() for name in self.credentials):
+            raise ValueError(f"{source}: a user name in credentials is empty")
         for name in ("protection_zones", "sequences", "users"):
             entries = getattr(self, name)
             if not isinstance(entries, list) or not all(isinstance(e, dict) for e in entries):

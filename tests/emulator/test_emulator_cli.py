@@ -116,3 +116,23 @@ def test_ctrl_c_after_a_streamed_motion_exits_without_noise():
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+def test_an_empty_user_name_and_an_unknown_log_level_are_refused(tmp_path):
+    for args, expect in ((("--user", ":secret"), "a user name in credentials is empty"),
+                         (("--log-level", "LOUD"), "argument --log-level: invalid choice: 'LOUD'")):
+        proc = _start("--port", "0", "--udp-port", "0", "--no-scene", *args)
+        out, _ = proc.communicate(timeout=30)
+        assert proc.returncode == 2 and expect in out and "Traceback" not in out, out
+    cfg = tmp_path / "emu.yaml"
+    cfg.write_text("credentials: {'': x}\n")
+    proc = _start("--config", str(cfg), "--port", "0", "--udp-port", "0", "--no-scene")
+    out, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 2 and "a user name in credentials is empty" in out, out
+
+
+def test_a_host_that_is_not_here_says_so_not_that_a_port_is_taken():
+    proc = _start("--host", "nonexistent.invalid", "--port", "0", "--udp-port", "0", "--no-scene")
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 1 and "cannot bind tcp nonexistent.invalid:0" in out and "check --host" in out, out
+    assert "pick free ports" not in out
