@@ -278,7 +278,8 @@ def test_calibrate_arm_refuses_a_bad_plan_before_any_device_opens(capsys, lab_ca
 
 
 @pytest.mark.parametrize("argv, expect", [
-    (["detect", "--image", "{tmp}/missing.png", "--calib", "calib/example.yaml"], "no such image file: {tmp}/missing.png"),
+    (["detect", "--image", "{tmp}/missing.png", "--calib", "calib/example.yaml"],
+     "no such image file: {tmp}/missing.png"),
     (["calibrate", "--image", "calib/example.yaml", "--auto", "--out", "{tmp}/c.yaml"],
      "cannot read image calib/example.yaml (not an image file OpenCV can decode)"),
     (["calibrate", "--source", "v4l2:///dev/null", "--auto", "--out", "{tmp}/c.yaml"],  # OpenCV warns on its own
