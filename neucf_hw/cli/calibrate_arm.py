@@ -235,7 +235,7 @@ def run(args: argparse.Namespace, out: TextIO, ask: Callable[[str], str]) -> int
     check_numbers(args)
     setup = load_setup(args.calib, out)
     try:
-        plan = make_plan(setup, args)  # from the file and the arguments alone: bad input fails before any device opens
+        plan = make_plan(setup, args)  # from the file and the arguments: bad input fails before a device opens
         print(f"camera: {open_devices(setup, args, args.calib)}", file=out)
         if args.check:
             try:
