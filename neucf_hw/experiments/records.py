@@ -154,8 +154,16 @@ def prepare_out_dir(out: Path, force: bool = False) -> Path:
         for sub, pattern in (("trajectories", "*.csv"), ("plots", "*.png")):
             for f in (out / sub).glob(pattern):
                 f.unlink()
-    (out / "trajectories").mkdir(parents=True, exist_ok=True)
+    make_out_dir(out)
     return out
+
+
+def make_out_dir(out: Path) -> None:
+    """``out`` with its trajectories folder; a folder that cannot be made is bad input (exit 2)."""
+    try:
+        (out / "trajectories").mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputFolderError(f"cannot make output folder {out}: {exc.strerror or exc}") from None
 
 
 def fresh_out_dir(base: Path, stamp: str) -> Path:

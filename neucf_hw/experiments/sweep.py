@@ -25,7 +25,7 @@ from typing import Any, Optional, Sequence
 
 from ..datafile import write_atomic
 from .parallel import CellTask
-from .records import TrialResult, record_of
+from .records import TrialResult, make_out_dir, record_of
 from .sweep_spec import SweepSpec, neucf_params
 
 log = logging.getLogger(__name__)
@@ -58,7 +58,7 @@ def prepare_sweep_dir(out: Path, force: bool) -> Path:
         for f in [out / "sweep.json", out / "tables.md", *(out / "trajectories").glob("*.csv"),
                   *(out / "plots").glob("*.png"), *(out / "sets").glob("p*/tables.*")]:
             f.unlink(missing_ok=True)
-    (out / "trajectories").mkdir(parents=True, exist_ok=True)
+    make_out_dir(out)
     return out
 
 

@@ -293,3 +293,11 @@ def test_a_frame_that_cannot_be_read_is_one_line_on_the_real_stderr(tmp_path, ar
     assert done.returncode == 1 and done.stdout == ""
     assert done.stderr.strip().splitlines() == [f"neucf: {expect.format(tmp=tmp_path)}"]
     assert not (tmp_path / "c.yaml").exists()
+
+
+@pytest.mark.parametrize("argv", [["run", "--no-progress"], ["sweep", str(REPO / "examples" / "sweep_small.yaml")]])
+def test_an_output_folder_that_cannot_be_made_is_bad_input(capsys, argv) -> None:
+    if argv[0] == "sweep":
+        pytest.importorskip("ray")
+    code, _, err = run_cli(capsys, *argv, "--out", "/proc/neucf-out")  # procfs takes no new folders, not even root's
+    assert code == 2 and one_line(err) == "neucf: cannot make output folder /proc/neucf-out: No such file or directory"
