@@ -117,7 +117,8 @@ def cmd_experiments(args, default_scenarios: str) -> int:
                     raise SystemExit(130) from None
     except SystemExit as stop:  # Ctrl-C, or the page's Stop: the arm was stopped (cli/view.py watch)
         if stop.code == 130:
-            kept = f"the completed runs are kept in {out}" if out and out.is_dir() else "no run had completed"
+            done = out is not None and (out / "results.json").is_file()
+            kept = f"the completed runs are kept in {out}" if done else "no run had completed"
             raise CliError(f"interrupted: {kept}", 130) from None
         raise
     wall = time.perf_counter() - t0

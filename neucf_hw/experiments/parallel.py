@@ -148,8 +148,16 @@ def _portable(exc: BaseException) -> BaseException:
         return RuntimeError(f"{type(exc).__name__}: {exc}")
 
 
+def _ignore_sigint() -> None:
+    """A worker ignores Ctrl-C (its parent stops it); it was born with SIGINT blocked (``_spawning``),
+    so one pressed while it started is dropped here, not raised in it."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
 def _worker_main(worker_id: int, inbox, outbox, log_level: int, cpu: Optional[int] = None) -> None:
     """A worker process: cells from ``inbox`` until None; runs, logs and errors to ``outbox``."""
+    _ignore_sigint()
     _stop_on_sigterm()
     root = logging.getLogger()
     root.handlers[:] = [logging.handlers.QueueHandler(outbox)]
@@ -176,17 +184,18 @@ def _worker_main(worker_id: int, inbox, outbox, log_level: int, cpu: Optional[in
 
 @contextlib.contextmanager
 def _spawning() -> Iterator[None]:
-    """While workers start: one BLAS and OpenCV thread each, and SIGINT ignored from birth (a Ctrl-C during
-    their start-up must not print their tracebacks; the parent stops them)."""
+    """While workers start: one BLAS and OpenCV thread each, and SIGINT blocked. A worker is born
+    with it blocked (the signal mask outlives exec), so a Ctrl-C during its start-up prints no
+    traceback there (``_ignore_sigint`` then ignores it for good; the parent stops the workers);
+    in the parent it waits, pending, and is handled once the workers are started: ignoring it
+    here instead, as before, lost a Ctrl-C pressed while workers were being started."""
     saved_env = {k: os.environ.get(k) for k in SINGLE_THREAD_ENV}
     os.environ.update(SINGLE_THREAD_ENV)
-    main = threading.current_thread() is threading.main_thread()
-    saved_sigint = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         yield
     finally:
-        if main:
-            signal.signal(signal.SIGINT, saved_sigint)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
         for k, v in saved_env.items():
             if v is None:
                 os.environ.pop(k, None)

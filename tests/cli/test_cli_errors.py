@@ -301,3 +301,19 @@ def test_an_output_folder_that_cannot_be_made_is_bad_input(capsys, argv) -> None
         pytest.importorskip("ray")
     code, _, err = run_cli(capsys, *argv, "--out", "/proc/neucf-out")  # procfs takes no new folders, not even root's
     assert code == 2 and one_line(err) == "neucf: cannot make output folder /proc/neucf-out: No such file or directory"
+
+
+def test_ctrl_c_before_any_run_completes_says_so(tmp_path) -> None:
+    out = tmp_path / "set"
+    proc = subprocess.Popen([sys.executable, "-m", "neucf_hw.cli.main", "experiments", "--scenario", "static_1",
+                             "--setups", "A", "--repeats", "1", "--out", str(out), "--no-progress"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO,
+                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None and not (out / "trajectories").is_dir():
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGINT)  # a run takes over a second from here: none has completed
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130 and "Traceback" not in err
+    assert err.strip().splitlines()[-1] == "neucf: interrupted: no run had completed", err
+    assert not (out / "results.json").exists()

@@ -212,3 +212,23 @@ def test_a_cell_runs_the_single_reach_only_when_a_controller_takes_its_pace(monk
         expected = [("neucf", True), ("neucf", False), ("polynomial", True)] if len(controllers) == 2 \
             else [("neucf", True)]
         assert trials == expected and len(kept) == len(controllers)
+
+
+def test_a_ctrl_c_while_workers_start_is_held_then_handled_not_lost() -> None:
+    """``_spawning`` blocks SIGINT while workers start (they are born with it blocked and then
+    ignore it); in the parent it is handled once they have started. It used to be ignored there:
+    a Ctrl-C in that window was lost and the set ran on to its end."""
+    import threading
+
+    got: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: got.append(signum))
+    try:
+        with parallel._spawning():
+            signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)
+            time.sleep(0.05)
+            assert got == []  # held while workers start
+        time.sleep(0.01)
+        assert got == [signal.SIGINT]
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert signal.SIGINT not in signal.pthread_sigmask(signal.SIG_BLOCK, set())  # unblocked again
