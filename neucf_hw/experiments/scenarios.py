@@ -30,9 +30,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Optional, Union
 
-import yaml
-
 from neucf_hw.beacons import BeaconKind
+from ..datafile import read_data_file
 from ..geometry import START_CM
 
 SETUPS_DIR = Path(__file__).resolve().parent / "setups"
@@ -338,12 +337,10 @@ def parse_scenario(data: Any, origin: str = "<scenario>", source: Optional[Path]
 
 
 def load_scenario(path: Union[str, Path]) -> Scenario:
+    """A scenario file (YAML, or JSON for .json); one that cannot be read or parsed is a
+    ScenarioError naming it (bad input)."""
     p = Path(path)
-    try:
-        data = yaml.safe_load(p.read_text(encoding="utf-8"))
-    except yaml.YAMLError as exc:
-        raise ScenarioError(f"{p.name}: not valid YAML: {exc}") from None
-    return parse_scenario(data, p.name, p)
+    return parse_scenario(read_data_file(p, "scenario file", ScenarioError), p.name, p)
 
 
 def load_all(directory: Union[str, Path, None] = None) -> dict[str, Scenario]:

@@ -317,3 +317,11 @@ def test_ctrl_c_before_any_run_completes_says_so(tmp_path) -> None:
     assert proc.returncode == 130 and "Traceback" not in err
     assert err.strip().splitlines()[-1] == "neucf: interrupted: no run had completed", err
     assert not (out / "results.json").exists()
+
+
+def test_a_missing_scenario_file_is_bad_input(capsys, tmp_path) -> None:
+    code, _, err = run_cli(capsys, "run", "--scenario", str(tmp_path / "mine.yaml"), "--out", str(tmp_path / "o"),
+                           "--no-progress")
+    assert code == 2 and one_line(err) == f"neucf: cannot read scenario file {tmp_path / 'mine.yaml'}: " \
+                                          f"No such file or directory"
+    assert not (tmp_path / "o").exists()

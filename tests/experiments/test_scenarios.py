@@ -115,8 +115,13 @@ def test_validation_names_field(mutate, field):
 def test_bad_yaml(tmp_path):
     p = tmp_path / "x.yaml"
     p.write_text("name: [unclosed")
-    with pytest.raises(S.ScenarioError, match="x.yaml: not valid YAML"):
+    with pytest.raises(S.ScenarioError, match=r"scenario file .*x.yaml is not valid yaml"):
         S.load_scenario(p)
+
+
+def test_a_scenario_file_that_is_not_there_is_named(tmp_path):
+    with pytest.raises(S.ScenarioError, match=r"cannot read scenario file .*none.yaml: No such file or directory"):
+        S.load_scenario(tmp_path / "none.yaml")
 
 
 def test_unknown_builtin():
