@@ -29,10 +29,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ..geometry import TableFrame
 from ..datafile import read_data_file, write_atomic
 from .errors import CalibrationError
-from ..geometry import BALL_DIAMETER_CM, TABLE_SIZE_CM
+from ..geometry import BALL_DIAMETER_CM, TABLE_SIZE_CM, TableFrame
 
 CORNER_ORDER = ("bottom_right", "bottom_left", "top_left", "top_right")
 DEFAULT_TABLE_CM = TABLE_SIZE_CM

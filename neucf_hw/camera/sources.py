@@ -300,6 +300,8 @@ def _open_file(url: str, path: str, opts: dict[str, Any]) -> FrameSource:
 # -- emulator --------------------------------------------------------------------------------
 
 EMULATOR_FORM = "emulator://HOST:PORT?encoding=jpeg|png|raw|shm&mode=poll|stream&timeout_s=5"
+EMULATOR_ENCODINGS = ("jpeg", "png", "raw", "shm")  # in the order of EmulatorSource's FrameRequest encodings
+EMULATOR_MODES = ("poll", "stream")
 
 
 def decode_camera_frame(width: int, height: int, encoding: int, data: bytes) -> np.ndarray:
@@ -327,10 +329,10 @@ class EmulatorSource(FrameSource):
 
         from ..pb import neucf_scene_pb2 as pb, neucf_scene_pb2_grpc as pbg
 
-        enc = {"jpeg": pb.JPEG, "png": pb.PNG, "raw": pb.RAW_BGR, "shm": pb.SHARED_MEMORY}
+        enc = dict(zip(EMULATOR_ENCODINGS, (pb.JPEG, pb.PNG, pb.RAW_BGR, pb.SHARED_MEMORY)))
         if encoding not in enc:
             raise ValueError(f"encoding {encoding!r} in {url!r}; expected {EMULATOR_FORM}")
-        if mode not in ("poll", "stream"):
+        if mode not in EMULATOR_MODES:
             raise ValueError(f"mode {mode!r} in {url!r}; expected {EMULATOR_FORM}")
         self.url, self._timeout, self._mode = url, timeout_s, mode
         self._request = pb.FrameRequest(encoding=enc[encoding])
@@ -449,8 +451,8 @@ def source_factory(url: str) -> Callable[[], FrameSource]:
     if scheme == "emulator":
         if not parts.hostname or parts.port is None:
             raise ValueError(f"{url!r}: expected {EMULATOR_FORM}")
-        opts = _options(url, parts.query, {"encoding": _one_of("jpeg", "png", "raw", "shm"),
-                                           "mode": _one_of("poll", "stream"), "timeout_s": _positive_float},
+        opts = _options(url, parts.query, {"encoding": _one_of(*EMULATOR_ENCODINGS),
+                                           "mode": _one_of(*EMULATOR_MODES), "timeout_s": _positive_float},
                         EMULATOR_FORM)
         return functools.partial(EmulatorSource, url, f"{parts.hostname}:{parts.port}", **opts)
     raise ValueError(f"unknown frame source {url!r}; expected one of: {V4L2_FORM} | {FILE_FORM} | "

@@ -8,9 +8,12 @@ import math
 import sys
 import time
 from pathlib import Path
-from typing import Callable, Iterator
+from typing import TYPE_CHECKING, Any, Callable, Iterator
 
 from .errors import CliError
+
+if TYPE_CHECKING:
+    from ..arm import ArmUrl
 
 DEFAULT_OUT_BASE = Path("neucf_out")
 
@@ -34,12 +37,16 @@ def add_world_arguments(sp: argparse.ArgumentParser) -> None:
                          "a real arm runs one trial at a time)")
 
 
+def _parsed(text: str, parse: Callable[[str], Any], noun: str) -> Any:
+    try:
+        return parse(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not {noun}") from None
+
+
 def positive_int(text: str) -> int:
     """An argument that must be a whole number of at least 1 (argparse shows the message, exit 2)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    value = _parsed(text, int, "a whole number")
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
     return value
@@ -47,10 +54,7 @@ def positive_int(text: str) -> int:
 
 def non_negative_float(text: str) -> float:
     """An argument that must be a finite number of at least 0 (argparse shows the message, exit 2)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    value = _parsed(text, float, "a number")
     if not (math.isfinite(value) and value >= 0):
         raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
     return value
@@ -58,10 +62,7 @@ def non_negative_float(text: str) -> float:
 
 def port_number(text: str) -> int:
     """A TCP port, 0 (any free one) to 65535."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a port number") from None
+    value = _parsed(text, int, "a port number")
     if not 0 <= value <= 65535:
         raise argparse.ArgumentTypeError(f"port {value} is not in 0..65535")
     return value
@@ -69,10 +70,7 @@ def port_number(text: str) -> int:
 
 def beacon_id(text: str) -> int:
     """A beacon id as the scene service takes it (an unsigned 32-bit number)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    value = _parsed(text, int, "a whole number")
     if not 0 <= value < 2**32:
         raise argparse.ArgumentTypeError(f"beacon id {value} is not in 0..{2**32 - 1}")
     return value
@@ -131,21 +129,30 @@ def _take_away_unused(out: Path, stop_at: Path | None) -> None:
             folder = folder.parent
 
 
-def check_world_arguments(args) -> None:
+def interrupted(out: Path | None, results: str) -> CliError:
+    """The error a Ctrl-C ends a command with: where its completed runs are (``results`` is the
+    file they are kept in), or that none had completed."""
+    done = out is not None and (out / results).is_file()
+    return CliError("interrupted: " + (f"the completed runs are kept in {out}" if done else "no run had completed"),
+                    130)
+
+
+def check_world_arguments(args) -> "ArmUrl | None":
     """Bad input about where to run fails here, before a command opens or writes anything: with an
     arm, its URL, the camera and calibration it needs, the calibration file read and the camera
-    URL's form checked (the arm and the camera are not opened)."""
+    URL's form checked (the arm and the camera are not opened). Returns the arm's parsed URL."""
     if not args.arm:
-        return
+        return None
     from ..arm import check_arm_url
     from ..camera.calibration import load_calibration
     from ..camera.sources import source_factory
 
-    check_arm_url(args.arm)
+    url = check_arm_url(args.arm)
     if not (args.camera and args.calib):
         raise CliError("with an arm, also give --camera SOURCE and --calib FILE (or camera/calib in neucf.yaml)", 2)
     load_calibration(args.calib)
     source_factory(args.camera)
+    return url
 
 
 @contextlib.contextmanager
@@ -183,10 +190,7 @@ def open_world(args, say: Callable[[str], None]) -> Iterator[object]:
     from ..experiments.world import LabWorld
 
     if args.arm:
-        from ..arm import check_arm_url
-
-        check_world_arguments(args)  # bad input fails here, before anything opens
-        url = check_arm_url(args.arm)
+        url = check_world_arguments(args)  # bad input fails here, before anything opens
         say(f"neucf: using the arm at {url.redacted()}, camera {args.camera}, calibration {args.calib}")
         world = LabWorld(args.arm, args.camera, args.calib, prompt=say, ask=ask_operator)
         try:

@@ -24,7 +24,8 @@ from pathlib import Path
 from typing import Iterator, Optional
 
 from .errors import CliError, guarded
-from .lab import add_world_arguments, check_world_arguments, open_world, output_folder, positive_int, progress_bar
+from .lab import (add_world_arguments, check_world_arguments, interrupted, open_world, output_folder,
+                  positive_int, progress_bar)
 
 DEFAULT_SCENARIOS = "static_1,static_2,stop,switch_1,switch_2"
 LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
@@ -117,9 +118,7 @@ def cmd_experiments(args, default_scenarios: str) -> int:
                     raise SystemExit(130) from None
     except SystemExit as stop:  # Ctrl-C, or the page's Stop: the arm was stopped (cli/view.py watch)
         if stop.code == 130:
-            done = out is not None and (out / "results.json").is_file()
-            kept = f"the completed runs are kept in {out}" if done else "no run had completed"
-            raise CliError(f"interrupted: {kept}", 130) from None
+            raise interrupted(out, "results.json") from None
         raise
     wall = time.perf_counter() - t0
     print(tables_markdown(records))

@@ -93,7 +93,7 @@ def _handler(args) -> int:
 def _run(args, spec) -> int:
     from ..experiments.sweep import sweep_tasks
     from ..experiments.sweep_ray import run_sweep
-    from .lab import output_folder, progress_bar
+    from .lab import interrupted, output_folder, progress_bar
     from .main import _log_to_folder
 
     total = len(sweep_tasks(spec)) * len(spec.controllers)
@@ -103,9 +103,7 @@ def _run(args, spec) -> int:
                 progress_bar(total, not args.no_progress) as (step, _say):
             store = run_sweep(spec, out, str(args.grid), args.address, args.workers, progress=step)
     except KeyboardInterrupt:
-        done = out is not None and (out / "sweep.json").is_file()
-        kept = f"the completed runs are kept in {out}" if done else "no run had completed"
-        raise CliError(f"interrupted: {kept}", 130) from None
+        raise interrupted(out, "sweep.json") from None
     _summary(store)
     print(f"{len(store.records)} runs of {len(spec.sets)} parameter sets in {time.perf_counter() - t0:.1f} s wall; "
           f"{len(store.lost)} lost workers (their cells ran again); results in {out}/sweep.json, tables in "

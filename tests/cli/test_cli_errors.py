@@ -154,12 +154,17 @@ def test_closed_stdin_on_the_lab_path(emulator, lab_calib, tmp_path) -> None:
     assert "Clear the table of beacons, then press Enter" in proc.stderr  # the prompt, on its own line
 
 
-def test_ctrl_c_keeps_completed_runs(tmp_path) -> None:
-    out = tmp_path / "set"
-    proc = subprocess.Popen([sys.executable, "-m", "neucf_hw.cli.main", "experiments", "--scenario", "static_1",
-                             "--setups", "A", "--repeats", "3", "--out", str(out), "--no-progress"],
+def start_experiments(out: Path, repeats: int) -> subprocess.Popen:
+    """`neucf experiments` on static_1/A in a process of its own (to be sent a Ctrl-C)."""
+    return subprocess.Popen([sys.executable, "-m", "neucf_hw.cli.main", "experiments", "--scenario", "static_1",
+                             "--setups", "A", "--repeats", str(repeats), "--out", str(out), "--no-progress"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO,
                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
+
+
+def test_ctrl_c_keeps_completed_runs(tmp_path) -> None:
+    out = tmp_path / "set"
+    proc = start_experiments(out, repeats=3)
     results = out / "results.json"
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and proc.poll() is None:
@@ -305,10 +310,7 @@ def test_an_output_folder_that_cannot_be_made_is_bad_input(capsys, argv) -> None
 
 def test_ctrl_c_before_any_run_completes_says_so(tmp_path) -> None:
     out = tmp_path / "set"
-    proc = subprocess.Popen([sys.executable, "-m", "neucf_hw.cli.main", "experiments", "--scenario", "static_1",
-                             "--setups", "A", "--repeats", "1", "--out", str(out), "--no-progress"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO,
-                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    proc = start_experiments(out, repeats=1)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and proc.poll() is None and not (out / "trajectories").is_dir():
         time.sleep(0.01)
