@@ -12,6 +12,8 @@ import math
 from dataclasses import replace
 import subprocess
 import sys
+import tempfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -121,7 +123,12 @@ def check_run(result, params: NeuCFParams, command: str = "twist") -> dict:
     print(f"{result.scenario}/{result.setup} ({command}): error {rec.get('error_norm_cm')}, stopped {rec['stopped']}, "
           f"peak {rec['peak_speed_cm_s']:.2f} cm/s, away after reached {reversal_after_reached(result):.3f} cm/s")
     assert rec["peak_speed_cm_s"] < peak_limit(params, command)
-    assert reversal_after_reached(result) <= 1e-6
+    away = reversal_after_reached(result)
+    if away > 1e-6:  # rare under load: keep the run's trajectory to see where the command came from
+        kept = Path(tempfile.mkdtemp(prefix="neucf-reversal-")) / f"{result.scenario}_{result.setup}_{command}.csv"
+        result.trajectory.write_csv(kept)
+        print(f"trajectory of the failing run: {kept}")
+    assert away <= 1e-6
     return rec
 
 
