@@ -152,14 +152,18 @@ class ArmDriver(abc.ABC):
     def set_velocity(self, vx_cm_s: float, vy_cm_s: float) -> tuple[float, float]:
         """Stream a planar velocity (W, cm/s); returns the velocity actually sent after the safety limits."""
 
-    def track(self, x_cm: float, y_cm: float, vx_cm_s: float = 0.0, vy_cm_s: float = 0.0) -> tuple[float, float]:
+    def track(self, x_cm: float, y_cm: float, vx_cm_s: float = 0.0, vy_cm_s: float = 0.0,
+              measured_cm: Optional[tuple[float, float]] = None) -> tuple[float, float]:
         """Position streaming: one step toward a moving reference (W, cm) with its velocity as
         feed-forward, v = v_ref + K (p_ref - p) (K: the backend's tracking gain), sent with
-        ``set_velocity`` and so under the same limits; the reference is kept on the table."""
+        ``set_velocity`` and so under the same limits; the reference is kept on the table.
+        ``measured_cm``: the tool position the reference was made from (p), so that a reference
+        "where the hand is" adds nothing even when a newer sample has arrived since; without
+        it, the backend's latest sample (``tracked_position_cm``)."""
         w, h = self.table.table_size_cm
         m = self.margin_cm
         rx, ry = min(max(x_cm, m), w - m), min(max(y_cm, m), h - m)
-        px, py = self.tracked_position_cm()
+        px, py = self.tracked_position_cm() if measured_cm is None else measured_cm
         k = self.track_gain_per_s
         return self.set_velocity(vx_cm_s + k * (rx - px), vy_cm_s + k * (ry - py))
 

@@ -137,7 +137,7 @@ def _control_step(world: World, ctrl, script: EventScript, view: BeaconView, bas
     if out.target_cm is not None:
         st.target_cm = out.target_cm
     if st.command == "position":  # the reference positions for the arm to track (the paper's path)
-        sent = arm.track(*out.reference_cm, *(out.reference_velocity_cm_s or (0.0, 0.0)))
+        sent = arm.track(*out.reference_cm, *(out.reference_velocity_cm_s or (0.0, 0.0)), measured_cm=fb.position_cm)
     else:
         sent = arm.set_velocity(*out.velocity_cm_s)
     traj.add(now, fb.position_cm, fb.velocity_cm_s, sent, out.phase.value, out.activity, out.target_cm)

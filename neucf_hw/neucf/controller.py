@@ -118,9 +118,11 @@ class NeuCFController:
             for _ in range(n):
                 vsum += self._substep(targets, stop_present, pausing)
             v = self._command(vsum / n / p.plant_time_scale, pos, n)
-            self._last_velocity = (float(v[0]), float(v[1]))
-            if p.tracking and self._holding():
-                ref = pos.copy()  # reached or frozen in this call: hold where the hand is (the tracker adds nothing)
+        else:  # no field step due (an early call): the last command, guarded from where the hand is
+            v = self._guard(np.asarray(self._last_velocity), pos, 0.0)  # now (it may have passed the target)
+        self._last_velocity = (float(v[0]), float(v[1]))
+        if p.tracking and self._holding():
+            ref = pos.copy()  # reached or frozen: hold where the hand is (the tracker adds nothing)
         out = ControlOutput(
             velocity_cm_s=self._last_velocity,
             reference_cm=(float(ref[0]), float(ref[1])),

@@ -186,6 +186,18 @@ class DriverContract:
         assert sent[0] <= 0.0 and sent[1] <= 0.0 and math.hypot(*sent) <= 4.0 * math.hypot(2.0, 2.0) + 1e-6
         arm.stop()
 
+    def test_track_closes_its_loop_on_the_sample_the_reference_was_made_from(self, rig: Rig, arm) -> None:
+        """A controller's "hold where the hand is" adds nothing, whatever the arm did since."""
+        assert rig.go_to(arm, *CENTRE, speed_cm_s=self.speed).ok
+        here = arm.feedback().position_cm
+        arm.set_velocity(1.0, 0.0)
+        rig.advance(0.2)  # the tool moves on, newer samples arrive
+        assert arm.feedback().position_cm != here
+        assert arm.track(*here, 0.0, 0.0, measured_cm=here) == (0.0, 0.0)
+        sent = arm.track(here[0] + 0.1, here[1], measured_cm=here)
+        assert sent == pytest.approx((arm.track_gain_per_s * 0.1, 0.0), abs=1e-9)
+        arm.stop()
+
     def test_set_velocity_stream_and_stop(self, rig: Rig, arm) -> None:
         assert rig.go_to(arm, *CENTRE, speed_cm_s=self.speed).ok
         v = 5.0 * self.scale

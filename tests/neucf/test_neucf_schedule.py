@@ -11,9 +11,9 @@ import math
 
 import numpy as np
 import pytest
-from neucf_sim import TwistArm, target
+from neucf_sim import CONTROL_DT, TwistArm, target, track_command
 
-from neucf_hw.neucf import NeuCFController, NeuCFParams, Phase
+from neucf_hw.neucf import EndEffectorState, NeuCFController, NeuCFParams, Phase
 
 GOAL = (27.0, 35.0)
 START = (26.0, 4.0)
@@ -97,3 +97,26 @@ def test_loaded_schedule_commands_no_more_than_a_clean_run(kind: str) -> None:
         clean = max(float(np.hypot(*r[2])) for r in closed_loop("clean", seed)[0])
         loaded = max(float(np.hypot(*r[2])) for r in closed_loop(kind, seed)[0])
         assert loaded <= clean * 1.05 + 0.05, (kind, seed, loaded, clean)
+
+
+@pytest.mark.parametrize("tracking", [False, True])
+def test_an_early_call_after_the_hand_passed_the_target_does_not_point_back(tracking: bool) -> None:
+    """A call that comes before the next field step is due repeats the last command; just after
+    'reached' that command is still ramping down toward the target, and if the hand has since
+    passed over the target it points away from it (seen once in the real-time suite under load,
+    0.03 cm/s). The repeated command is guarded from where the hand is now."""
+    ctrl = NeuCFController(NeuCFParams(tracking=tracking, plant_time_scale=8.0), seed=1)
+    arm, t = TwistArm(START), 0.0
+    while (out := ctrl.step([target(1, *GOAL)], arm.state(), t)).phase is not Phase.REACHED:
+        arm.advance(track_command(out, arm.position) if tracking else out.velocity_cm_s, CONTROL_DT)
+        t += CONTROL_DT
+        assert t < 20.0, "never reached"
+    goal, last = np.asarray(GOAL), np.asarray(out.velocity_cm_s)
+    assert float(np.hypot(*last)) > 0.01  # still ramping down: what an early call would repeat
+    beyond = goal + 0.05 * last / float(np.hypot(*last))  # 0.5 mm past the target, along the command
+    early = ctrl.step([target(1, *GOAL)], EndEffectorState(tuple(beyond)), t + 0.005)
+    toward = (goal - beyond) / float(np.hypot(*(goal - beyond)))
+    assert early.phase is Phase.REACHED
+    assert float(np.asarray(early.velocity_cm_s) @ toward) >= -1e-9
+    if tracking:  # the tracker holds where the hand is: it adds nothing to the guarded command
+        assert early.reference_cm == pytest.approx(tuple(beyond))
