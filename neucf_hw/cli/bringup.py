@@ -26,6 +26,7 @@ from typing import Any, Callable, Optional, TextIO
 from ..arm import ArmDriver, ArmError, TableFrame, TableFrameError, load_table_frame, open_arm, parse_arm_url
 from ..geometry import SPEED_LIMIT_M_S
 from ..arm.url import ArmUrl
+from ..camera.errors import CameraError
 
 SQUARE_SIDE_CM = 4.0
 SQUARE_SPEED_CM_S = 3.0
@@ -137,7 +138,7 @@ class Bringup:
         try:
             detail = check.run()
             status = "pass"
-        except CheckFailed as exc:
+        except (CheckFailed, CameraError) as exc:  # the camera's errors name the source and the problem
             status, detail = "fail", str(exc)
         except (ArmError, OSError, ValueError) as exc:
             status, detail = "fail", f"{type(exc).__name__}: {exc}"

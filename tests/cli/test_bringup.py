@@ -156,3 +156,10 @@ def test_arm_camera_check_finds_a_misplaced_table(tmp_path) -> None:
         b.close()
     finally:
         emu.stop()
+
+
+def test_missing_camera_file_is_a_plain_failure(tmp_path) -> None:
+    """A camera source that cannot be opened fails the camera check with the source's own message."""
+    code, r = run_json(f"kortex://admin:admin@127.0.0.1:{closed_port()}", camera=f"file://{tmp_path}/none.png")
+    assert code == 1 and r["camera"]["status"] == "fail"
+    assert r["camera"]["detail"].startswith("no such file or directory") and "none.png" in r["camera"]["detail"]
