@@ -34,11 +34,12 @@ def _schedule(kind: str, rng: np.random.Generator):
         yield gap, stale
 
 
-def closed_loop(kind: str, seed: int, duration: float = 16.0):
+def closed_loop(kind: str, seed: int, duration: float = 16.0, tracking: bool = False):
     """Run a static reach; returns rows (t, measured position handed over, command, phase, target)
-    per control call, and the arm."""
+    per control call, and the arm. tracking: the position path (the driver's tracker closes its
+    loop on the sample the controller was given, as the runner has it do)."""
     rng = np.random.default_rng(100 + seed)
-    ctrl = NeuCFController(NeuCFParams(tracking=False, plant_time_scale=8.0), seed=seed)
+    ctrl = NeuCFController(NeuCFParams(tracking=tracking, plant_time_scale=8.0), seed=seed)
     arm = TwistArm(START, reset_acceleration=False)
     t, cmd, rows = 0.0, (0.0, 0.0), []
     previous = arm.state()
@@ -50,7 +51,7 @@ def closed_loop(kind: str, seed: int, duration: float = 16.0):
         sample = previous if stale else arm.state()
         previous = arm.state()
         out = ctrl.step([target(1, *GOAL)], sample, t)
-        cmd = out.velocity_cm_s
+        cmd = track_command(out, sample.position_cm) if tracking else out.velocity_cm_s
         rows.append((t, np.array(sample.position_cm), np.array(cmd), out.phase, out.target_cm))
     return rows, arm
 
@@ -74,14 +75,15 @@ def away_from_target(rows) -> float:
     return worst
 
 
+@pytest.mark.parametrize("tracking", [False, True], ids=["twist", "position"])
 @pytest.mark.parametrize("kind", ["clean", "late", "bunched", "stale", "jump", "all"])
 @pytest.mark.parametrize("seed", [1, 2, 3])
-def test_no_reversal_after_reached(kind: str, seed: int) -> None:
-    rows, arm = closed_loop(kind, seed)
+def test_no_reversal_after_reached(kind: str, seed: int, tracking: bool) -> None:
+    rows, arm = closed_loop(kind, seed, tracking=tracking)
     tail = after_reached(rows)
     assert tail, f"{kind}/{seed}: never reached"
     away = away_from_target(rows)
-    clean_peak = max(float(np.hypot(*r[2])) for r in closed_loop("clean", seed)[0])
+    clean_peak = max(float(np.hypot(*r[2])) for r in closed_loop("clean", seed, tracking=tracking)[0])
     peak_after = max(float(np.hypot(*r[2])) for r in tail)
     err = math.dist(arm.position, GOAL)
     print(f"{kind}/{seed}: away after reached {away:.3f} cm/s, peak after reached {peak_after:.3f} cm/s, "
