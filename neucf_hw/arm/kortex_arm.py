@@ -25,6 +25,7 @@ from .table import TableFrame
 from .url import ArmUrl
 
 log = logging.getLogger(__name__)
+UDP_FALLBACK_LOG = logging.getLogger(__name__ + ".udp_fallback")  # the one warning a checklist reports itself
 
 HOME_ACTION = "Home"
 _handle_ids = itertools.count(20000)
@@ -63,6 +64,7 @@ class KortexArm(ArmDriver):
         self._watchdog = threading.Thread(target=self._watch, name="arm-watchdog", daemon=True)
         self._position_cache: tuple[float, tuple[float, float]] = (0.0, (math.nan, math.nan))
         self._held_feedback: Optional[bytes] = None  # see hold_feedback
+        self.udp_error: Optional[KortexError] = None  # why the UDP session could not be made, if so
         self.gripper = Gripper(self._call)  # arm.gripper(0.5), arm.gripper.open(), .close(), .state()
         if connect:
             self._connect()
@@ -90,14 +92,16 @@ class KortexArm(ArmDriver):
             self._open_udp()
 
     def _open_udp(self) -> None:
+        self.udp_error = None
         try:
             udp = Router(UdpTransport(self.url.host, self.options.udp_port), spin_s=self.options.spin_us * 1e-6)
             session = SessionManager(udp)
             session.create(self.url.username, self.url.password, self.options.session_timeout_ms,
                            self.options.connection_timeout_ms, timeout=min(1.0, self.options.rpc_timeout_s))
         except KortexError as exc:
-            log.warning("no UDP session on %s:%s (%s); cyclic feedback will use TCP", self.url.host,
-                        self.options.udp_port, exc)
+            self.udp_error = exc
+            UDP_FALLBACK_LOG.warning("no UDP session on %s:%s (%s); cyclic feedback will use TCP", self.url.host,
+                                     self.options.udp_port, exc)
             try:
                 udp.close()
             except Exception:

@@ -15,16 +15,19 @@ calibration (``--calib`` with a ``table_to_base`` block); without it, on a real 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import logging
 import math
 import socket
 import sys
 import time
 from dataclasses import asdict, dataclass, field
-from typing import Any, Callable, Optional, TextIO
+from typing import Any, Callable, Iterator, Optional, TextIO
 
 from ..arm import ArmDriver, ArmError, TableFrame, TableFrameError, load_table_frame, open_arm, parse_arm_url
 from ..geometry import SPEED_LIMIT_M_S
+from ..arm.kortex_arm import UDP_FALLBACK_LOG
 from ..arm.url import ArmUrl
 from ..camera.errors import CameraError
 
@@ -223,8 +226,9 @@ class Bringup:
         assert self.url is not None and self.arm is not None
         port = self.url.options.udp_port
         if self.arm.cyclic_transport != "udp":
-            raise CheckFailed(f"no UDP session on {self.url.host}:{port}; cyclic feedback falls back to TCP: "
-                              f"check that UDP port {port} is not filtered")
+            why = getattr(self.arm, "udp_error", None)
+            raise CheckFailed(f"no UDP session on {self.url.host}:{port}" + (f" ({why})" if why else "")
+                              + f"; cyclic feedback falls back to TCP: check that UDP port {port} is not filtered")
         t0 = time.monotonic()
         self.arm.feedback()
         return f"UDP session on port {port}, cyclic feedback answered in {(time.monotonic() - t0) * 1e3:.1f} ms"
@@ -477,6 +481,18 @@ def _start_dry_run_emulator(calib: Optional[str]):
     return emu
 
 
+@contextlib.contextmanager
+def _udp_fallback_reported_here() -> Iterator[None]:
+    """The udp check reports a missing UDP session with the driver's reason; the driver's own
+    warning of it would say the same again on stderr."""
+    old = UDP_FALLBACK_LOG.level
+    UDP_FALLBACK_LOG.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        UDP_FALLBACK_LOG.setLevel(old)
+
+
 def run_bringup(arm_url: Optional[str], camera: Optional[str] = None, calib: Optional[str] = None,
                 as_json: bool = False, dry_run: bool = False, out: TextIO = sys.stdout) -> int:
     """Run the checklist; print one line per check (or a JSON list); 0 when no check failed, else 1."""
@@ -495,7 +511,8 @@ def run_bringup(arm_url: Optional[str], camera: Optional[str] = None, calib: Opt
             print(_line(r), file=out, flush=True)
 
     try:
-        results = Bringup(arm_url, camera, calib, dry_run=dry_run, emulator=emulator, report=report).run()
+        with _udp_fallback_reported_here():
+            results = Bringup(arm_url, camera, calib, dry_run=dry_run, emulator=emulator, report=report).run()
     finally:
         if emulator is not None:
             emulator.stop()

@@ -5,11 +5,14 @@ from __future__ import annotations
 import argparse
 import io
 import json
+import logging
+import re
 import socket
 
 import pytest
 
 from kortex_emulator.emulator import Emulator, loopback_config
+from neucf_hw.arm.kortex_arm import UDP_FALLBACK_LOG
 from neucf_hw.cli.bringup import add_arguments, run_bringup
 
 ALL_CHECKS = ["url", "calibration", "tcp", "session", "udp", "product", "arm_state", "servoing", "limits", "home",
@@ -163,3 +166,16 @@ def test_missing_camera_file_is_a_plain_failure(tmp_path) -> None:
     code, r = run_json(f"kortex://admin:admin@127.0.0.1:{closed_port()}", camera=f"file://{tmp_path}/none.png")
     assert code == 1 and r["camera"]["status"] == "fail"
     assert r["camera"]["detail"].startswith("no such file or directory") and "none.png" in r["camera"]["detail"]
+
+
+def test_udp_port_without_a_session_names_the_kortex_error(emulator, caplog) -> None:
+    """The UDP check's failure carries the driver's reason, with its Kortex codes (JSON has no
+    stderr), and the driver's own warning of it is not said again beside the checklist."""
+    url = re.sub(r"udp_port=\d+", f"udp_port={closed_port()}", emulator.url)
+    with caplog.at_level(logging.WARNING):
+        code, r = run_json(url)
+    assert code == 1 and r["session"]["status"] == "pass" and r["udp"]["status"] == "fail"
+    detail = r["udp"]["detail"]
+    assert "ERROR_PROTOCOL_CLIENT" in detail and "falls back to TCP" in detail, detail
+    assert not [rec for rec in caplog.records if "no UDP session" in rec.getMessage()]
+    assert UDP_FALLBACK_LOG.level == logging.NOTSET  # the driver warns again outside the checklist
