@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import math
 import os
-import socket
 import time
 
 import pytest
 
 from arm_rig import HOME_DEG, LockstepEmulatorRig, RealArmRig, Rig, angle_diff_deg
+from free_ports import free_port
 from neucf_hw.arm import (ArmCommandError, ArmConnectionError, ArmFaultError, ArmSessionError, FeedbackSample,
                           open_arm, parse_arm_url)
 from neucf_hw.arm.kortex_arm import KortexArm
@@ -26,14 +26,6 @@ TOL_CM = 0.2  # 2 mm
 SPEED_LIMIT = 25.0
 SPEED_TOL = 0.01  # cm/s: feedback is float32 (about 3e-8 m per sample at 0.3 m)
 RATE_HZ = 40.0
-
-
-def closed_port() -> int:
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 def dist(a, b) -> float:
@@ -478,7 +470,7 @@ class TestRealArm(DriverContract):
 def test_wrong_port_fails_fast() -> None:
     t0 = time.monotonic()
     with pytest.raises(ArmConnectionError) as info:
-        open_arm(f"kortex://admin:admin@127.0.0.1:{closed_port()}?udp_port=0&rpc_timeout_s=2")
+        open_arm(f"kortex://admin:admin@127.0.0.1:{free_port()}?udp_port=0&rpc_timeout_s=2")
     assert time.monotonic() - t0 < 2.5
     assert "127.0.0.1" in str(info.value) and info.value.sub_code_name == "DEVICE_DISCONNECTED"
 
@@ -486,7 +478,7 @@ def test_wrong_port_fails_fast() -> None:
 def test_safety_checks_happen_before_sending() -> None:
     """With no connection at all, unsafe commands are refused by the driver itself; a safe one would
     have to reach the network (and fails with a connection error)."""
-    url = parse_arm_url(f"kortex://admin:admin@127.0.0.1:{closed_port()}?udp_port=0&retries=0")
+    url = parse_arm_url(f"kortex://admin:admin@127.0.0.1:{free_port()}?udp_port=0&retries=0")
     arm = KortexArm(url, connect=False)
     try:
         with pytest.raises(ArmCommandError) as info:
@@ -510,4 +502,4 @@ def test_safety_checks_happen_before_sending() -> None:
                                             ("udp_port=1&udp_port=2", "twice")])
 def test_open_arm_validates_url_options(query: str, message: str) -> None:
     with pytest.raises(ValueError, match=message):
-        open_arm(f"kortex://admin:admin@127.0.0.1:{closed_port()}?{query}")
+        open_arm(f"kortex://admin:admin@127.0.0.1:{free_port()}?{query}")

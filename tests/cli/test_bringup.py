@@ -7,24 +7,16 @@ import io
 import json
 import logging
 import re
-import socket
 
 import pytest
 
+from free_ports import free_port
 from kortex_emulator.emulator import Emulator, loopback_config
 from neucf_hw.arm.kortex_arm import UDP_FALLBACK_LOG
 from neucf_hw.cli.bringup import add_arguments, run_bringup
 
 ALL_CHECKS = ["url", "calibration", "tcp", "session", "udp", "product", "arm_state", "servoing", "limits", "home",
               "square", "stop", "gripper", "camera", "beacons", "arm_camera"]
-
-
-def closed_port() -> int:
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 def run_json(*args, **kwargs) -> tuple[int, dict[str, dict]]:
@@ -60,7 +52,7 @@ def test_dry_run_passes_everything() -> None:
 
 def test_text_output_one_line_per_check_and_nonzero_exit() -> None:
     buf = io.StringIO()
-    code = run_bringup(f"kortex://admin:admin@127.0.0.1:{closed_port()}?udp_port=0", out=buf)
+    code = run_bringup(f"kortex://admin:admin@127.0.0.1:{free_port()}?udp_port=0", out=buf)
     lines = buf.getvalue().splitlines()
     assert code == 1
     assert [line.split()[1] for line in lines[:-1]] == ALL_CHECKS
@@ -69,8 +61,8 @@ def test_text_output_one_line_per_check_and_nonzero_exit() -> None:
     assert lines[-1].startswith("FAILED: 1 passed, 1 failed")
 
 
-def test_wrong_host_closed_port() -> None:
-    code, r = run_json(f"kortex://admin:admin@127.0.0.1:{closed_port()}")
+def test_wrong_host_free_port() -> None:
+    code, r = run_json(f"kortex://admin:admin@127.0.0.1:{free_port()}")
     assert code == 1
     assert r["url"]["status"] == "pass"
     assert r["tcp"]["status"] == "fail" and "cannot connect to 127.0.0.1" in r["tcp"]["detail"]
@@ -111,7 +103,7 @@ def test_arm_in_fault(emulator) -> None:
 def test_bad_url_and_missing_calibration(tmp_path) -> None:
     code, r = run_json("kortex://admin:admin@127.0.0.1?colour=red")
     assert code == 1 and r["url"]["status"] == "fail" and "unknown option 'colour'" in r["url"]["detail"]
-    code, r = run_json(f"kortex://admin:admin@127.0.0.1:{closed_port()}", calib=str(tmp_path / "none.yaml"))
+    code, r = run_json(f"kortex://admin:admin@127.0.0.1:{free_port()}", calib=str(tmp_path / "none.yaml"))
     assert r["calibration"]["status"] == "fail" and "cannot read" in r["calibration"]["detail"]
 
 
@@ -163,7 +155,7 @@ def test_arm_camera_check_finds_a_misplaced_table(tmp_path) -> None:
 
 def test_missing_camera_file_is_a_plain_failure(tmp_path) -> None:
     """A camera source that cannot be opened fails the camera check with the source's own message."""
-    code, r = run_json(f"kortex://admin:admin@127.0.0.1:{closed_port()}", camera=f"file://{tmp_path}/none.png")
+    code, r = run_json(f"kortex://admin:admin@127.0.0.1:{free_port()}", camera=f"file://{tmp_path}/none.png")
     assert code == 1 and r["camera"]["status"] == "fail"
     assert r["camera"]["detail"].startswith("no such file or directory") and "none.png" in r["camera"]["detail"]
 
@@ -171,7 +163,7 @@ def test_missing_camera_file_is_a_plain_failure(tmp_path) -> None:
 def test_udp_port_without_a_session_names_the_kortex_error(emulator, caplog) -> None:
     """The UDP check's failure carries the driver's reason, with its Kortex codes (JSON has no
     stderr), and the driver's own warning of it is not said again beside the checklist."""
-    url = re.sub(r"udp_port=\d+", f"udp_port={closed_port()}", emulator.url)
+    url = re.sub(r"udp_port=\d+", f"udp_port={free_port()}", emulator.url)
     with caplog.at_level(logging.WARNING):
         code, r = run_json(url)
     assert code == 1 and r["session"]["status"] == "pass" and r["udp"]["status"] == "fail"

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -13,18 +12,11 @@ from pathlib import Path
 
 import pytest
 
+from free_ports import free_port
 from kortex_emulator.emulator import Emulator, loopback_config
 from neucf_hw.cli.main import main as neucf
 
 REPO = Path(__file__).resolve().parents[2]
-
-
-def closed_port() -> int:
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 @pytest.fixture(scope="module")
@@ -71,7 +63,7 @@ def test_wrong_password_is_one_line_and_never_echoed(capsys, emulator, lab_calib
 
 
 def test_closed_port(capsys, emulator, lab_calib, tmp_path) -> None:
-    url = f"kortex://admin:admin@127.0.0.1:{closed_port()}?udp_port=0&retries=0&connection_timeout_ms=500"
+    url = f"kortex://admin:admin@127.0.0.1:{free_port()}?udp_port=0&retries=0&connection_timeout_ms=500"
     code, _, err = run_cli(capsys, "experiments", "--arm", url, "--camera",
                            f"emulator://127.0.0.1:{emulator.scene_port}", "--calib", str(lab_calib),
                            "--out", str(tmp_path / "o"), "--no-progress")
@@ -131,7 +123,7 @@ def test_bare_neucf_prints_help_and_writes_nothing(capsys, tmp_path, monkeypatch
 
 
 def test_log_level_after_the_sub_command_and_arm_url_from_the_environment(capsys, tmp_path, monkeypatch) -> None:
-    monkeypatch.setenv("NEUCF_ARM_URL", f"kortex://admin:hidden@127.0.0.1:{closed_port()}?retries=0")
+    monkeypatch.setenv("NEUCF_ARM_URL", f"kortex://admin:hidden@127.0.0.1:{free_port()}?retries=0")
     code, _, err = run_cli(capsys, "run", "--log-level", "ERROR", "--camera", "file:///nonexistent",
                            "--calib", str(tmp_path / "missing.yaml"), "--out", str(tmp_path / "o"))
     assert code == 2 and "missing.yaml" in one_line(err) and "hidden" not in err  # the lab path was taken
@@ -203,7 +195,7 @@ def test_bad_lab_arguments_are_refused_before_anything_is_made(capsys, tmp_path,
                                                               extra, expect) -> None:
     monkeypatch.chdir(tmp_path)
     args = [a.format(calib=lab_calib, missing=tmp_path / "none.yaml") for a in extra]
-    code, _, err = run_cli(capsys, "run", "--arm", f"kortex://admin:admin@127.0.0.1:{closed_port()}", *args)
+    code, _, err = run_cli(capsys, "run", "--arm", f"kortex://admin:admin@127.0.0.1:{free_port()}", *args)
     assert code == 2 and expect in one_line(err)
     assert "trial/s" not in err  # refused before the progress bar started
     assert list(tmp_path.iterdir()) == []  # no ./neucf_out, no run folder
@@ -212,7 +204,7 @@ def test_bad_lab_arguments_are_refused_before_anything_is_made(capsys, tmp_path,
 def test_a_failed_start_leaves_no_empty_run_folder_and_the_users_files_alone(capsys, emulator, lab_calib,
                                                                            tmp_path, monkeypatch) -> None:
     monkeypatch.chdir(tmp_path)
-    url = f"kortex://admin:admin@127.0.0.1:{closed_port()}?udp_port=0&retries=0&connection_timeout_ms=500"
+    url = f"kortex://admin:admin@127.0.0.1:{free_port()}?udp_port=0&retries=0&connection_timeout_ms=500"
     lab = ("--arm", url, "--camera", f"emulator://127.0.0.1:{emulator.scene_port}", "--calib", str(lab_calib),
            "--no-progress")
     code, _, err = run_cli(capsys, "run", *lab)
@@ -235,7 +227,7 @@ def test_sweep_refuses_a_bad_cluster_address_at_once_and_makes_no_folder(capsys,
     code, _, err = run_cli(capsys, "sweep", str(grid), "--address", "http://head:1", "--no-progress")
     assert code == 2 and "expected 'auto', HEAD:6379 or ray://HEAD:10001" in one_line(err)
     t0 = time.monotonic()
-    code, _, err = run_cli(capsys, "sweep", str(grid), "--address", f"ray://127.0.0.1:{closed_port()}",
+    code, _, err = run_cli(capsys, "sweep", str(grid), "--address", f"ray://127.0.0.1:{free_port()}",
                            "--out", str(tmp_path / "sw"), "--no-progress")
     assert code == 1 and "nothing answers at the Ray address" in one_line(err)
     assert time.monotonic() - t0 < 60  # not Ray's own minutes of retries
@@ -276,8 +268,8 @@ def test_pace_with_several_jobs_is_refused(capsys, tmp_path) -> None:
 ])
 def test_calibrate_arm_refuses_a_bad_plan_before_any_device_opens(capsys, lab_calib, option, expect) -> None:
     """Nothing answers at the camera's or the arm's address: the plan's numbers are refused first."""
-    code, _, err = run_cli(capsys, "calibrate-arm", "--arm", f"kortex://admin:admin@127.0.0.1:{closed_port()}",
-                           "--camera", f"emulator://127.0.0.1:{closed_port()}", "--calib", str(lab_calib),
+    code, _, err = run_cli(capsys, "calibrate-arm", "--arm", f"kortex://admin:admin@127.0.0.1:{free_port()}",
+                           "--camera", f"emulator://127.0.0.1:{free_port()}", "--calib", str(lab_calib),
                            *option, "--yes")
     assert code == 2 and expect in one_line(err)
 

@@ -12,18 +12,11 @@ import sys
 import grpc
 import pytest
 
+from free_ports import free_port
 from kortex_emulator.emulator import Emulator, loopback_config
 from neucf_hw.camera.errors import CameraError
 from neucf_hw.kortex.server import KortexServer, ServiceTable, TableDispatcher
 from neucf_hw.pb import neucf_scene_pb2 as pb, neucf_scene_pb2_grpc as pbg
-
-
-def free_port(kind: int = socket.SOCK_STREAM) -> int:
-    s = socket.socket(socket.AF_INET, kind)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 @pytest.fixture(scope="module")
