@@ -1,7 +1,9 @@
 """A sweep's cells on Ray: one actor per worker slot, each running its cells on its own embedded
 emulator (a fresh one per cell, on the actor's machine's loopback ports).
 
-Ray starts locally by default, or joins an existing cluster (``address``: "auto", or HEAD:6379).
+Ray starts locally by default (a Ray of its own, even where RAY_ADDRESS or a cluster started on
+this machine would make Ray's own default join that), or joins an existing cluster (``address``:
+"auto", or HEAD:6379).
 Every node needs neucf-hw installed (``pip install "neucf-hw[sweep]"``), the same version.
 
 Failures are never dropped: a cell whose code raised is reported and tried once more, then kept in
@@ -82,7 +84,7 @@ def _init_ray(address: Optional[str], workers: Optional[int]) -> None:
     with warnings.catch_warnings(record=True) as caught:  # Ray's own warnings go to the log, not stderr
         warnings.simplefilter("always")
         try:
-            ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False,
+            ray.init(address=address or "local", include_dashboard=False, log_to_driver=False, configure_logging=False,
                      **local)
         except ConnectionError as exc:
             where = f"the Ray cluster at {address}" if address else "a local Ray"

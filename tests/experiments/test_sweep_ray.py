@@ -1,11 +1,21 @@
-"""`neucf sweep` on a local Ray (issue 13): the same numbers as the sequential runner, and a killed
-worker's cell re-run, not dropped. One Ray session for the module (Ray's start-up is slow)."""
+"""`neucf sweep` on Ray (issue 13): on a local Ray, the same numbers as the sequential runner, and a
+killed worker's cell re-run, not dropped; on a running cluster (a head started here with `ray start
+--head`, as the README tells a lab), the same numbers, and without `--address` a Ray of its own
+even where a cluster is there to be found. One local Ray session for the module (Ray's start-up is
+slow)."""
 from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
+import socket
+import subprocess
+import sys
+import tempfile
 import threading
+import time
+from pathlib import Path
 
 import pytest
 
@@ -17,6 +27,9 @@ from neucf_hw.experiments.sweep import prepare_sweep_dir  # noqa: E402
 from neucf_hw.experiments.sweep_ray import run_sweep  # noqa: E402
 from neucf_hw.experiments.sweep_spec import neucf_params, parse_sweep  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from free_ports import free_port  # noqa: E402
+
 GRID = {"scenarios": ["static_1"], "setups": ["A"], "seeds": 1,
         "grid": {"initiation_threshold": [0.85, 0.9], "plant_time_scale": [20.0, 27.0]}}
 SKIP = {"wall_s", "trajectory", "params", "param_set"}
@@ -24,7 +37,7 @@ SKIP = {"wall_s", "trajectory", "params", "param_set"}
 
 @pytest.fixture(scope="module")
 def local_ray():
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
     yield
     ray.shutdown()
 
@@ -89,3 +102,91 @@ def test_a_killed_workers_cell_is_run_again(local_ray, tmp_path, tmp_path_factor
         runs = [r for r in doc["runs"] if r["param_set"] == set_no]
         assert len(runs) == 2  # not dropped, not doubled
         assert numbers(runs) == numbers(sequential(overrides, tmp_path_factory))
+
+
+# ------------------------------------------------------------------ a running cluster
+NEUCF = [sys.executable, "-m", "neucf_hw.cli.main"]
+TWO_SETS = {**GRID, "grid": {"initiation_threshold": [0.85, 0.9]}}
+
+
+class RayHead:
+    """`ray start --head --block` on free loopback ports with its own temp folder (so no other
+    Ray on this machine finds it by the default one); stopped with SIGTERM, as Ray drains."""
+
+    def __init__(self) -> None:
+        self.port = free_port()
+        self.temp = Path(tempfile.mkdtemp(prefix="rayhead", dir="/tmp"))  # Ray's socket paths must stay short
+        cmd = [str(Path(sys.executable).with_name("ray")), "start", "--head", "--block", "--port", str(self.port),
+               "--num-cpus", "2", "--include-dashboard", "false", "--disable-usage-stats",
+               "--ray-client-server-port", str(free_port()), "--temp-dir", str(self.temp)]
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        deadline = time.monotonic() + 60
+        while not self._answers():
+            assert self.proc.poll() is None and time.monotonic() < deadline, "ray start --head did not come up"
+            time.sleep(0.2)
+
+    def _answers(self) -> bool:
+        try:
+            socket.create_connection(("127.0.0.1", self.port), timeout=0.2).close()
+            return True
+        except OSError:
+            return False
+
+    def drivers(self) -> set[str]:
+        """The drivers (jobs) that have joined this cluster, as its logs tell."""
+        return {p.name for p in self.temp.glob("session_2*/logs/python-core-driver-*.log")}
+
+    def stop(self) -> None:
+        self.proc.send_signal(signal.SIGTERM)
+        try:
+            self.proc.wait(60)
+        except subprocess.TimeoutExpired:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+            self.proc.wait()
+        shutil.rmtree(self.temp, ignore_errors=True)
+
+
+@pytest.fixture(scope="module")
+def ray_head():
+    if not Path(sys.executable).with_name("ray").is_file():
+        pytest.skip("no ray command beside this Python")
+    head = RayHead()
+    yield head
+    head.stop()
+
+
+def neucf_sweep(tmp_path: Path, *args: str, env: dict | None = None) -> dict:
+    """`neucf sweep` on TWO_SETS as a user runs it; its sweep.json."""
+    grid = tmp_path / "grid.json"
+    grid.write_text(json.dumps(TWO_SETS))
+    out = tmp_path / "out"
+    proc = subprocess.run([*NEUCF, "sweep", str(grid), "--out", str(out), "--no-progress", *args],
+                          capture_output=True, text=True, timeout=600, env=env)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return json.loads((out / "sweep.json").read_text())
+
+
+def assert_sequential_numbers(doc: dict, tmp_path_factory) -> None:
+    spec = parse_sweep(TWO_SETS, "grid")
+    for set_no, overrides in enumerate(spec.sets, start=1):
+        runs = [r for r in doc["runs"] if r["param_set"] == set_no]
+        assert len(runs) == 2 and numbers(runs) == numbers(sequential(overrides, tmp_path_factory)), overrides
+    assert not doc["failures"] and not doc["lost_workers"]
+
+
+def test_a_sweep_on_a_running_cluster_gives_the_sequential_runners_numbers(ray_head, tmp_path,
+                                                                           tmp_path_factory) -> None:
+    before = ray_head.drivers()
+    doc = neucf_sweep(tmp_path, "--address", f"127.0.0.1:{ray_head.port}")
+    assert len(ray_head.drivers() - before) == 1  # it ran there, not on a Ray of its own
+    assert_sequential_numbers(doc, tmp_path_factory)
+
+
+def test_without_an_address_the_sweep_starts_its_own_ray_beside_a_cluster(ray_head, tmp_path,
+                                                                          tmp_path_factory) -> None:
+    """Ray's own default would join the cluster RAY_ADDRESS names (or the last one `ray start`
+    made here), and then refuse the local CPU count the sweep asks for."""
+    before = ray_head.drivers()
+    doc = neucf_sweep(tmp_path, env=dict(os.environ, RAY_ADDRESS=f"127.0.0.1:{ray_head.port}"))
+    assert ray_head.drivers() == before
+    assert_sequential_numbers(doc, tmp_path_factory)
