@@ -3,12 +3,14 @@ emulator (a fresh one per cell, on the actor's machine's loopback ports).
 
 Ray starts locally by default (a Ray of its own, even where RAY_ADDRESS or a cluster started on
 this machine would make Ray's own default join that), or joins an existing cluster (``address``:
-"auto", or HEAD:6379).
-Every node needs neucf-hw installed (``pip install "neucf-hw[sweep]"``), the same version.
+"auto", or HEAD:6379). Every node needs neucf-hw installed (``pip install "neucf-hw[sweep]"``),
+the same version.
 
-Failures are never dropped: a cell whose code raised is reported and tried once more, then kept in
-the results as failed; a worker that vanished (killed, its node lost) is reported, replaced, and
-its cell run again from the start (its partial runs, if any, never reached the driver).
+Workers are made without waiting for all to run: on a cluster short of free CPUs those that start
+take cells, and the rest join when they can. Failures are never dropped: a cell whose code raised
+is reported and tried once more, then kept in the results as failed; a worker that vanished
+(killed, its node lost) is reported, replaced, and its cell run again from the start (its partial
+runs, if any, never reached the driver).
 """
 from __future__ import annotations
 
@@ -28,7 +30,8 @@ log = logging.getLogger(__name__)
 
 TASK_ATTEMPTS = 2  # a cell that raised is tried this many times
 LOST_ATTEMPTS = 3  # a cell whose worker vanished is run at most this many times
-START_TIMEOUT_S = 300.0
+START_TIMEOUT_S = 300.0  # how long a sweep waits with no worker running before it gives up
+SHORT_WARN_S = 15.0  # after this long, workers still waiting for a CPU are reported (once)
 
 
 class EmulatorWorker:
@@ -111,34 +114,59 @@ def ray_session(address: Optional[str], workers: Optional[int]) -> Iterator[int]
 
 
 class _Actors:
-    """The live actors: make some (waiting until they run), kill them all."""
+    """The actors. They are made without waiting for them to run: a cluster short of free CPUs
+    starts some later (an autoscaler adds nodes for them), and each takes cells once it is up."""
 
-    def __init__(self, check: Callable[[], None]) -> None:
+    def __init__(self) -> None:
         import ray
 
-        self._ray, self._check = ray, check
+        self._ray = ray
         self._cls = ray.remote(num_cpus=1, max_restarts=0, max_task_retries=0)(EmulatorWorker)
         self.all: list = []
+        self.starting: dict = {}  # identity ref -> an actor not yet seen running
 
-    def spawn(self, n: int) -> list[tuple[object, tuple[int, str]]]:
-        """``n`` new actors with where each runs (pid, host)."""
-        ray = self._ray
-        new = [self._cls.options(runtime_env={"env_vars": dict(SINGLE_THREAD_ENV)}).remote() for _ in range(n)]
-        self.all += new
-        refs = [a.identity.remote() for a in new]
-        deadline = time.monotonic() + START_TIMEOUT_S
-        while len(ray.wait(refs, num_returns=len(refs), timeout=1.0)[0]) < len(refs):
-            self._check()
-            if time.monotonic() > deadline:
-                raise RuntimeError(f"Ray did not start {n} worker(s) within {START_TIMEOUT_S:.0f} s "
-                                   f"(the cluster's CPUs: {ray.cluster_resources().get('CPU', 0):g})")
-        return list(zip(new, ray.get(refs)))
+    def spawn(self, n: int) -> None:
+        for _ in range(n):
+            actor = self._cls.options(runtime_env={"env_vars": dict(SINGLE_THREAD_ENV)}).remote()
+            self.all.append(actor)
+            self.starting[actor.identity.remote()] = actor
+
+    def started(self, ref) -> tuple[object, tuple[int, str]]:
+        """The actor whose identity ``ref`` is ready, with where it runs (pid, host)."""
+        actor = self.starting.pop(ref)
+        try:
+            return actor, self._ray.get(ref)
+        except self._ray.exceptions.RayError as exc:
+            reason = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
+            raise RuntimeError(f"a Ray worker could not start: {reason}") from None
 
     def kill_all(self) -> None:
         for actor in self.all:
             with contextlib.suppress(Exception):
                 self._ray.kill(actor)
         self.all.clear()
+        self.starting.clear()
+
+
+class _Starved:
+    """Watches for workers that wait for a CPU: says so once while others run, and gives up
+    when none has run for START_TIMEOUT_S."""
+
+    def __init__(self, cpus: Callable[[], float]) -> None:
+        self._cpus, self._told = cpus, False
+        self._start = self._last_running = time.monotonic()
+
+    def check(self, running: int, waiting: int) -> None:
+        now = time.monotonic()
+        if running:
+            self._last_running = now
+            if waiting and not self._told and now - self._start >= SHORT_WARN_S:
+                self._told = True
+                log.warning("%d worker(s) still wait for a free CPU on the Ray cluster (%g CPUs in all); the "
+                            "sweep goes on with the %d running", waiting, self._cpus(), running)
+        elif waiting and now - self._last_running > START_TIMEOUT_S:
+            raise RuntimeError(f"no Ray worker could start within {START_TIMEOUT_S:.0f} s: the cluster has no free "
+                               f"CPU ({self._cpus():g} CPUs in all); free some or add nodes")
 
 
 def run_on_ray(tasks: list[CellTask], workers: int, order: PlanOrder, store,
@@ -153,11 +181,13 @@ def run_on_ray(tasks: list[CellTask], workers: int, order: PlanOrder, store,
 def _run_on_ray(tasks, workers: int, order: PlanOrder, store, progress, on_dispatch, check) -> None:
     import ray
 
-    actors, pending = _Actors(check), deque(tasks)
+    actors, pending = _Actors(), deque(tasks)
+    starved = _Starved(lambda: ray.cluster_resources().get("CPU", 0))
     attempts: Counter = Counter()
     inflight: dict = {}
+    idle: list = []
     try:
-        idle = actors.spawn(min(workers, len(tasks)))
+        actors.spawn(min(workers, len(tasks)))
         while pending or inflight:
             check()
             while idle and pending:
@@ -166,19 +196,23 @@ def _run_on_ray(tasks, workers: int, order: PlanOrder, store, progress, on_dispa
                 inflight[actor.run.remote(task)] = (actor, where, task)
                 if on_dispatch:
                     on_dispatch(task, where)
-            ready, _ = ray.wait(list(inflight), num_returns=1, timeout=1.0)
+            ready, _ = ray.wait([*inflight, *actors.starting], num_returns=1, timeout=1.0)
             check()  # before taking a worker that the same Ctrl-C stopped for lost
             for ref in ready:
+                if ref in actors.starting:
+                    idle.append(actors.started(ref))
+                    continue
                 actor, where, task = inflight.pop(ref)
                 outcome = _collect(ray, ref, task, where, order, store, attempts, progress)
                 if outcome.startswith("lost"):  # that actor is gone: a new one takes its place
                     with contextlib.suppress(Exception):
                         ray.kill(actor)
-                    idle += actors.spawn(1)
+                    actors.spawn(1)
                 else:
                     idle.append((actor, where))
                 if outcome in ("lost", "retry"):
                     pending.appendleft(task)
+            starved.check(len(inflight) + len(idle), len(actors.starting))
     finally:
         actors.kill_all()
 

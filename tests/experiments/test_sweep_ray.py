@@ -24,6 +24,7 @@ ray = pytest.importorskip("ray", reason="the sweep needs Ray (pip install -e '.[
 from neucf_hw.experiments.embedded import embedded_world  # noqa: E402
 from neucf_hw.experiments.runner import ExperimentPlan, run_experiments  # noqa: E402
 from neucf_hw.experiments.sweep import prepare_sweep_dir  # noqa: E402
+from neucf_hw.experiments import sweep_ray  # noqa: E402
 from neucf_hw.experiments.sweep_ray import run_sweep  # noqa: E402
 from neucf_hw.experiments.sweep_spec import neucf_params, parse_sweep  # noqa: E402
 
@@ -102,6 +103,44 @@ def test_a_killed_workers_cell_is_run_again(local_ray, tmp_path, tmp_path_factor
         runs = [r for r in doc["runs"] if r["param_set"] == set_no]
         assert len(runs) == 2  # not dropped, not doubled
         assert numbers(runs) == numbers(sequential(overrides, tmp_path_factory))
+
+
+
+def test_more_workers_than_free_cpus_work_on_those_that_start(local_ray, tmp_path, tmp_path_factory,
+                                                              monkeypatch) -> None:
+    """Four workers on two CPUs: two start, the other two wait for a CPU (on a cluster, for the
+    autoscaler's nodes), and the sweep does not wait for them."""
+    monkeypatch.setattr(sweep_ray, "START_TIMEOUT_S", 60.0)  # the old all-or-nothing wait ends here, not at 300 s
+    spec = parse_sweep(GRID, "grid")
+    out = prepare_sweep_dir(tmp_path / "sweep", force=False)
+    hosts: list = []
+    store = run_sweep(spec, out, "grid", workers=4, on_dispatch=lambda task, where: hosts.append(where))
+    assert not store.failures and not store.lost
+    assert 1 <= len(set(hosts)) <= 2  # only the workers that could start ran cells
+    doc = json.loads((out / "sweep.json").read_text())
+    for set_no, overrides in enumerate(spec.sets, start=1):
+        runs = [r for r in doc["runs"] if r["param_set"] == set_no]
+        assert numbers(runs) == numbers(sequential(overrides, tmp_path_factory)), overrides
+
+
+@ray.remote(num_cpus=1)
+class _CpuHolder:
+    def ready(self) -> bool:
+        return True
+
+
+def test_a_cluster_without_a_free_cpu_is_an_error_not_a_hang(local_ray, tmp_path, monkeypatch) -> None:
+    holders = [_CpuHolder.remote() for _ in range(2)]  # the local Ray's two CPUs taken
+    ray.get([h.ready.remote() for h in holders])
+    monkeypatch.setattr(sweep_ray, "START_TIMEOUT_S", 3.0)
+    try:
+        spec = parse_sweep({**GRID, "grid": {"initiation_threshold": [0.85, 0.9]}}, "grid")
+        with pytest.raises(RuntimeError, match=r"no Ray worker could start within 3 s: the cluster has no free CPU "
+                                               r"\(2 CPUs in all\)"):
+            run_sweep(spec, prepare_sweep_dir(tmp_path / "sweep", force=False), "grid", workers=1)
+    finally:
+        for h in holders:
+            ray.kill(h)
 
 
 # ------------------------------------------------------------------ a running cluster
