@@ -48,6 +48,16 @@ def _say(message: str) -> None:
     print(f"neucf: {message}", file=sys.stderr, flush=True)
 
 
+def one_line(text: str) -> str:
+    """A library's message on one line: a traceback inside it (a remote server's, as Ray's client
+    passes on) is cut to its last line, the exception; other line breaks become spaces."""
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    starts = [i for i, line in enumerate(lines) if line.startswith("Traceback (most recent call last)")]
+    if starts:
+        lines = lines[:starts[0]] + lines[-1:]
+    return " ".join(lines)
+
+
 def guarded(run: Callable[[], int]) -> int:
     """Run a command; turn what it raises into a line and an exit code."""
     running = True
@@ -72,7 +82,7 @@ def guarded(run: Callable[[], int]) -> int:
         text = str(exc) or type(exc).__name__
         if hasattr(exc, "details") and callable(exc.details):  # grpc.RpcError
             text = f"the emulator's scene service did not answer: {exc.details()}"
-        _say(text)
+        _say(one_line(text))
         return code
     finally:
         running = False

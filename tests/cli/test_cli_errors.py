@@ -234,6 +234,31 @@ def test_sweep_refuses_a_bad_cluster_address_at_once_and_makes_no_folder(capsys,
     assert list(tmp_path.iterdir()) == []
 
 
+
+def test_a_cluster_that_fails_with_its_own_traceback_is_still_one_line(capsys, tmp_path, monkeypatch) -> None:
+    """Ray's client passes on its server's traceback in the error's text; seen with a head whose
+    client server did not start in time."""
+    ray = pytest.importorskip("ray")
+    from neucf_hw.experiments import sweep_ray
+
+    remote = ("Initialization failure from server:\nTraceback (most recent call last):\n  File \"proxier.py\", "
+              "line 757, in Datapath\n    raise RuntimeError(\nRuntimeError: Starting Ray client server failed. "
+              "See ray_client_server_23000.err for detailed logs.\n")
+
+    def failing_init(**_kwargs):
+        raise ConnectionError(remote)
+
+    monkeypatch.setattr(sweep_ray, "check_reachable", lambda address: None)
+    monkeypatch.setattr(ray, "init", failing_init)
+    monkeypatch.chdir(tmp_path)
+    code, _, err = run_cli(capsys, "sweep", str(REPO / "examples" / "sweep_small.yaml"), "--address",
+                           "ray://127.0.0.1:10001", "--out", str(tmp_path / "sw"), "--no-progress")
+    assert code == 1 and len(err.strip().splitlines()) == 1, err
+    assert one_line(err) == ("neucf: could not join the Ray cluster at ray://127.0.0.1:10001: Initialization failure "
+                             "from server: RuntimeError: Starting Ray client server failed. See "
+                             "ray_client_server_23000.err for detailed logs.")
+    assert list(tmp_path.iterdir()) == []
+
 @pytest.mark.parametrize("argv, expect", [
     (["run", "--pace", "-1"], "argument --pace: must be a finite number >= 0, got -1"),
     (["run", "--pace", "nan"], "argument --pace: must be a finite number >= 0, got nan"),
