@@ -7,7 +7,8 @@ as in ``neucf experiments``); each runs on a fresh embedded emulator, so a run's
 Output folder:
 - ``sweep.json``: the grid, the parameter sets, every run's record with its parameter set and
   parameters, the cells that failed and the workers that were lost (rewritten atomically at most
-  every few seconds while the sweep runs, and at the end);
+  every few seconds while the sweep runs, at once when a cell fails or a worker is lost, and at the
+  end);
 - ``trajectories/p<set>_<scenario>_<setup>_r<repeat>_<controller>.csv``;
 - ``tables.md`` (the paper's tables for each parameter set, one section per set) and
   ``sets/p<set>/tables.md|csv|json``;
@@ -85,9 +86,11 @@ class SweepStore:
     def fail(self, task: CellTask, error: str) -> None:
         self.failures.append({"param_set": task.param_set, "scenario": task.scenario.name, "setup": task.setup,
                               "repeat": task.repeat, "error": error})
+        self.save()  # rare, and worth keeping even if the sweep is then cut short
 
     def lose(self, task: CellTask, worker: str, reason: str) -> None:
         self.lost.append({"worker": worker, "param_set": task.param_set, "cell": task.label, "reason": reason})
+        self.save()  # a lost worker may be the first sign of a lost cluster, which ends this process
 
     def save(self) -> None:
         doc = {"grid": self.grid_file, "swept": self.spec.swept, "metrics": self.spec.metrics,

@@ -1,7 +1,8 @@
 """Sweep grid files and NeuCF parameters by dotted name (issue 13): what is accepted, and a clear
-error naming the problem for what is not."""
+error naming the problem for what is not; and the sweep's results file as it is kept."""
 from __future__ import annotations
 
+import json
 import re
 
 import pytest
@@ -94,3 +95,22 @@ def test_a_grid_file_from_disk(tmp_path) -> None:
     grid.write_text('{"scenarios": ["static_1"], "grid": {"initiation_threshold": [0.8, 0.9]}, "seeds": 2}')
     spec = load_sweep(grid)
     assert spec.repeats == [1, 2] and len(spec.sets) == 2 and spec.controllers == ("neucf", "polynomial")
+
+
+def test_a_lost_worker_and_a_failed_cell_are_on_disk_at_once(tmp_path) -> None:
+    """Ray ends the driver's process itself when its cluster's head is gone (seen: 'Failed to
+    connect to GCS within 60 seconds ... The program will terminate'), so what the sweep learnt
+    last must not wait for the next periodic save."""
+    from neucf_hw.experiments.sweep import SweepStore, prepare_sweep_dir, sweep_tasks
+
+    spec = parse_sweep({"scenarios": ["static_1"], "setups": ["A"], "grid": {"initiation_threshold": [0.85, 0.9]}},
+                       "grid")
+    first, second = sweep_tasks(spec)[:2]
+    store = SweepStore(prepare_sweep_dir(tmp_path / "sweep", force=False), spec, "grid")
+    store.lose(first, "pid 7 on node-a", "The actor is unavailable")
+    doc = json.loads((tmp_path / "sweep" / "sweep.json").read_text())
+    assert doc["lost_workers"] == [{"worker": "pid 7 on node-a", "param_set": 1, "cell": first.label,
+                                    "reason": "The actor is unavailable"}]
+    store.fail(second, "failed 2 times: boom")
+    doc = json.loads((tmp_path / "sweep" / "sweep.json").read_text())
+    assert [f["error"] for f in doc["failures"]] == ["failed 2 times: boom"] and len(doc["lost_workers"]) == 1
