@@ -92,7 +92,7 @@ def _handler(args) -> int:
 
 def _run(args, spec) -> int:
     from ..experiments.sweep import sweep_tasks
-    from ..experiments.sweep_ray import run_sweep
+    from ..experiments.sweep_ray import ClusterLost, run_sweep
     from .lab import interrupted, output_folder, progress_bar
     from .main import _log_to_folder
 
@@ -104,6 +104,8 @@ def _run(args, spec) -> int:
             store = run_sweep(spec, out, str(args.grid), args.address, args.workers, progress=step)
     except KeyboardInterrupt:
         raise interrupted(out, "sweep.json") from None
+    except ClusterLost as exc:
+        raise CliError(f"{exc} in {out}", 1) from None
     _summary(store)
     print(f"{len(store.records)} runs of {len(spec.sets)} parameter sets in {time.perf_counter() - t0:.1f} s wall; "
           f"{len(store.lost)} lost workers (their cells ran again); results in {out}/sweep.json, tables in "

@@ -31,7 +31,8 @@ log = logging.getLogger(__name__)
 TASK_ATTEMPTS = 2  # a cell that raised is tried this many times
 LOST_ATTEMPTS = 3  # a cell whose worker vanished is run at most this many times
 START_TIMEOUT_S = 300.0  # how long a sweep waits with no worker running before it gives up
-SHORT_WARN_S = 15.0  # after this long, workers still waiting for a CPU are reported (once)
+SHORT_WARN_S = 15.0
+HEAD_CHECK_S = 5.0  # how long the cluster's head may take to accept a connection after a worker was lost  # after this long, workers still waiting for a CPU are reported (once)
 
 
 class EmulatorWorker:
@@ -137,6 +138,7 @@ class _Actors:
         try:
             return actor, self._ray.get(ref)
         except self._ray.exceptions.RayError as exc:
+            _check_head(self._ray)
             reason = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
             raise RuntimeError(f"a Ray worker could not start: {reason}") from None
 
@@ -205,6 +207,7 @@ def _run_on_ray(tasks, workers: int, order: PlanOrder, store, progress, on_dispa
                 actor, where, task = inflight.pop(ref)
                 outcome = _collect(ray, ref, task, where, order, store, attempts, progress)
                 if outcome.startswith("lost"):  # that actor is gone: a new one takes its place
+                    _check_head(ray)
                     with contextlib.suppress(Exception):
                         ray.kill(actor)
                     actors.spawn(1)
@@ -215,6 +218,25 @@ def _run_on_ray(tasks, workers: int, order: PlanOrder, store, progress, on_dispa
             starved.check(len(inflight) + len(idle), len(actors.starting))
     finally:
         actors.kill_all()
+
+
+class ClusterLost(ConnectionError):
+    """The cluster's head went away during the sweep."""
+
+
+def _check_head(ray) -> None:
+    """After a lost worker: is the cluster's head still there? Without it no cell can run again,
+    and Ray would end this process itself a minute later, before the results are written."""
+    try:
+        host, _, port = ray.get_runtime_context().gcs_address.rpartition(":")
+        where = (host, int(port))
+    except Exception:  # Ray's client mode, say: it cannot tell, and Ray says what it finds
+        return
+    try:
+        socket.create_connection(where, timeout=HEAD_CHECK_S).close()
+    except OSError as exc:
+        raise ClusterLost(f"the Ray cluster's head at {where[0]}:{where[1]} is gone "
+                              f"({exc.strerror or exc}): no cell can run again; the completed runs are kept") from None
 
 
 def _collect(ray, ref, task: CellTask, where: tuple[int, str], order: PlanOrder, store, attempts: Counter,

@@ -229,3 +229,38 @@ def test_without_an_address_the_sweep_starts_its_own_ray_beside_a_cluster(ray_he
     doc = neucf_sweep(tmp_path, env=dict(os.environ, RAY_ADDRESS=f"127.0.0.1:{ray_head.port}"))
     assert ray_head.drivers() == before
     assert_sequential_numbers(doc, tmp_path_factory)
+
+
+def test_a_head_that_dies_mid_sweep_ends_it_with_one_line_and_keeps_what_ran(tmp_path) -> None:
+    """Its own head (the others' stays up). Ray would end the process itself a minute after its
+    head went, with its own log lines and before tables.md was written. One worker, and the head
+    killed a moment into its second cell: the driver shares the head's object store here, and Ray
+    ends a process at once that reads a result from a store that is gone."""
+    if not Path(sys.executable).with_name("ray").is_file():
+        pytest.skip("no ray command beside this Python")
+    head = RayHead()
+    try:
+        grid = tmp_path / "grid.json"
+        grid.write_text(json.dumps({**TWO_SETS, "scenarios": ["static_1", "static_2"], "seeds": 2}))
+        out = tmp_path / "out"
+        proc = subprocess.Popen([*NEUCF, "sweep", str(grid), "--address", f"127.0.0.1:{head.port}", "--out", str(out),
+                                 "--workers", "1", "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True)
+        deadline = time.monotonic() + 120
+        while not list((out / "trajectories").glob("*.csv")):  # a cell has finished
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()[1][-2000:]
+            time.sleep(0.2)
+        time.sleep(1.0)
+        os.killpg(head.proc.pid, signal.SIGKILL)
+        t0 = time.monotonic()
+        _, err = proc.communicate(timeout=120)
+    finally:
+        head.stop()
+    assert proc.returncode == 1
+    assert time.monotonic() - t0 < 50  # not Ray's own minute
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("neucf: the Ray cluster's head at ") and " is gone (" in last, err[-2000:]
+    assert last.endswith(f"no cell can run again; the completed runs are kept in {out}")
+    doc = json.loads((out / "sweep.json").read_text())
+    assert doc["runs"] and doc["lost_workers"]
+    assert (out / "tables.md").is_file()
