@@ -143,6 +143,24 @@ def test_a_cluster_without_a_free_cpu_is_an_error_not_a_hang(local_ray, tmp_path
             ray.kill(h)
 
 
+
+def test_workers_waiting_for_a_cpu_are_reported_once_and_none_running_is_given_up(monkeypatch, caplog) -> None:
+    monkeypatch.setattr(sweep_ray, "SHORT_WARN_S", 0.0)
+    starved = sweep_ray._Starved(lambda: 8.0)
+    with caplog.at_level("WARNING", logger="neucf_hw.experiments.sweep_ray"):
+        starved.check(running=2, waiting=3)
+        starved.check(running=2, waiting=3)
+        starved.check(running=4, waiting=0)
+    assert [r.getMessage() for r in caplog.records] == [
+        "3 worker(s) still wait for a free CPU on the Ray cluster (8 CPUs in all); the sweep goes on with the 2 running"]
+    monkeypatch.setattr(sweep_ray, "START_TIMEOUT_S", 1.0)
+    starved.check(running=0, waiting=1)  # none running, but not for long yet
+    time.sleep(1.1)
+    with pytest.raises(RuntimeError, match=r"no Ray worker could start within 1 s: the cluster has no free CPU "
+                                           r"\(8 CPUs in all\); free some or add nodes"):
+        starved.check(running=0, waiting=1)
+    starved.check(running=0, waiting=0)  # nothing left to wait for: not an error
+
 # ------------------------------------------------------------------ a running cluster
 NEUCF = [sys.executable, "-m", "neucf_hw.cli.main"]
 TWO_SETS = {**GRID, "grid": {"initiation_threshold": [0.85, 0.9]}}
