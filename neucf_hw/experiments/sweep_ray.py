@@ -31,8 +31,8 @@ log = logging.getLogger(__name__)
 TASK_ATTEMPTS = 2  # a cell that raised is tried this many times
 LOST_ATTEMPTS = 3  # a cell whose worker vanished is run at most this many times
 START_TIMEOUT_S = 300.0  # how long a sweep waits with no worker running before it gives up
-SHORT_WARN_S = 15.0
-HEAD_CHECK_S = 5.0  # how long the cluster's head may take to accept a connection after a worker was lost  # after this long, workers still waiting for a CPU are reported (once)
+SHORT_WARN_S = 15.0  # after this long, workers still waiting for a CPU are reported (once)
+HEAD_CHECK_S = 5.0  # how long the cluster's head may take to accept a connection after a worker was lost
 
 
 class EmulatorWorker:
@@ -235,8 +235,8 @@ def _check_head(ray) -> None:
     try:
         socket.create_connection(where, timeout=HEAD_CHECK_S).close()
     except OSError as exc:
-        raise ClusterLost(f"the Ray cluster's head at {where[0]}:{where[1]} is gone "
-                              f"({exc.strerror or exc}): no cell can run again; the completed runs are kept") from None
+        raise ClusterLost(f"the Ray cluster's head at {where[0]}:{where[1]} is gone ({exc.strerror or exc}): "
+                          "no cell can run again; the completed runs are kept") from None
 
 
 def _collect(ray, ref, task: CellTask, where: tuple[int, str], order: PlanOrder, store, attempts: Counter,
