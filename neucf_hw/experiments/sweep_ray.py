@@ -140,7 +140,7 @@ class _Actors:
         except self._ray.exceptions.RayError as exc:
             _check_head(self._ray)
             reason = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
-            raise RuntimeError(f"a Ray worker could not start: {reason}") from None
+            raise RuntimeError(start_failure(reason)) from None
 
     def kill_all(self) -> None:
         for actor in self.all:
@@ -148,6 +148,14 @@ class _Actors:
                 self._ray.kill(actor)
         self.all.clear()
         self.starting.clear()
+
+
+def start_failure(reason: str) -> str:
+    """What to say when a worker could not start, with a hint where neucf-hw is missing there."""
+    hint = ""
+    if "No module named" in reason:
+        hint = ' (every node needs neucf-hw installed: pip install "neucf-hw[sweep]", the same version as here)'
+    return f"a Ray worker could not start: {reason}{hint}"
 
 
 class _Starved:
@@ -289,7 +297,11 @@ def run_sweep(spec, out_dir, grid_file: str, address: Optional[str] = None, work
         order = PlanOrder(tasks, lambda task, result: store.add(result, task))
         try:
             run_on_ray(tasks, slots, order, store, progress, on_dispatch)
-        finally:
+        except BaseException:
             order.flush()
-            store.finish()
+            if store.records or store.failures or store.lost:
+                store.finish()  # what ran is kept; a sweep that kept nothing leaves no empty results
+            raise
+        order.flush()
+        store.finish()
     return store

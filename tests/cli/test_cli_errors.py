@@ -259,6 +259,28 @@ def test_a_cluster_that_fails_with_its_own_traceback_is_still_one_line(capsys, t
                              "ray_client_server_23000.err for detailed logs.")
     assert list(tmp_path.iterdir()) == []
 
+
+def test_a_sweep_whose_workers_cannot_start_says_why_and_leaves_no_folder(capsys, tmp_path, monkeypatch) -> None:
+    """As on a node without neucf-hw (seen with a head started from a Python that has only Ray)."""
+    pytest.importorskip("ray")
+    import contextlib
+
+    from neucf_hw.experiments import sweep_ray
+
+    def workers_fail(*_args, **_kwargs):
+        raise RuntimeError(sweep_ray.start_failure("ModuleNotFoundError: No module named 'neucf_hw'"))
+
+    monkeypatch.setattr(sweep_ray, "ray_session", lambda address, workers: contextlib.nullcontext(1))
+    monkeypatch.setattr(sweep_ray, "run_on_ray", workers_fail)
+    monkeypatch.chdir(tmp_path)
+    code, _, err = run_cli(capsys, "sweep", str(REPO / "examples" / "sweep_small.yaml"), "--address",
+                           "127.0.0.1:6379", "--out", str(tmp_path / "sw"), "--no-progress")
+    assert code == 1
+    assert one_line(err) == ("neucf: a Ray worker could not start: ModuleNotFoundError: No module named 'neucf_hw' "
+                             '(every node needs neucf-hw installed: pip install "neucf-hw[sweep]", the same version '
+                             "as here)")
+    assert list(tmp_path.iterdir()) == []  # no empty sweep.json and tables.md
+
 @pytest.mark.parametrize("argv, expect", [
     (["run", "--pace", "-1"], "argument --pace: must be a finite number >= 0, got -1"),
     (["run", "--pace", "nan"], "argument --pace: must be a finite number >= 0, got nan"),
