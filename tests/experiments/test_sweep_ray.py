@@ -28,7 +28,6 @@ from neucf_hw.experiments import sweep_ray  # noqa: E402
 from neucf_hw.experiments.sweep_ray import run_sweep  # noqa: E402
 from neucf_hw.experiments.sweep_spec import neucf_params, parse_sweep  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from free_ports import free_port  # noqa: E402
 
 GRID = {"scenarios": ["static_1"], "setups": ["A"], "seeds": 1,
@@ -161,6 +160,7 @@ def test_workers_waiting_for_a_cpu_are_reported_once_and_none_running_is_given_u
         starved.check(running=0, waiting=1)
     starved.check(running=0, waiting=0)  # nothing left to wait for: not an error
 
+
 # ------------------------------------------------------------------ a running cluster
 NEUCF = [sys.executable, "-m", "neucf_hw.cli.main"]
 TWO_SETS = {**GRID, "grid": {"initiation_threshold": [0.85, 0.9]}}
@@ -171,9 +171,12 @@ class RayHead:
     Ray on this machine finds it by the default one); stopped with SIGTERM, as Ray drains."""
 
     def __init__(self) -> None:
+        ray_cmd = Path(sys.executable).with_name("ray")
+        if not ray_cmd.is_file():
+            pytest.skip("no ray command beside this Python")
         self.port = free_port()
         self.temp = Path(tempfile.mkdtemp(prefix="rayhead", dir="/tmp"))  # Ray's socket paths must stay short
-        cmd = [str(Path(sys.executable).with_name("ray")), "start", "--head", "--block", "--port", str(self.port),
+        cmd = [str(ray_cmd), "start", "--head", "--block", "--port", str(self.port),
                "--num-cpus", "2", "--include-dashboard", "false", "--disable-usage-stats",
                "--ray-client-server-port", str(free_port()), "--temp-dir", str(self.temp)]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
@@ -205,8 +208,6 @@ class RayHead:
 
 @pytest.fixture(scope="module")
 def ray_head():
-    if not Path(sys.executable).with_name("ray").is_file():
-        pytest.skip("no ray command beside this Python")
     head = RayHead()
     yield head
     head.stop()
@@ -254,8 +255,6 @@ def test_a_head_that_dies_mid_sweep_ends_it_with_one_line_and_keeps_what_ran(tmp
     head went, with its own log lines and before tables.md was written. One worker, and the head
     killed a moment into its second cell: the driver shares the head's object store here, and Ray
     ends a process at once that reads a result from a store that is gone."""
-    if not Path(sys.executable).with_name("ray").is_file():
-        pytest.skip("no ray command beside this Python")
     head = RayHead()
     try:
         grid = tmp_path / "grid.json"
