@@ -27,6 +27,8 @@ from view_rig import NeucfProcess  # noqa: E402
 README = REPO / "README.md"
 LAB_ONLY = re.compile(r"192\.168\.|/dev/video|--address |ray://")
 pytestmark = pytest.mark.slow
+# commands another test runs exactly as shown, with checks of what they print (each takes half a minute)
+RUN_AS_SHOWN_ELSEWHERE = {"neucf bringup --dry-run": (REPO / "tests" / "cli" / "test_bringup.py", "README_DRY_RUN")}
 
 
 def readme_commands() -> list[str]:
@@ -164,6 +166,10 @@ COMMANDS = [c for c in readme_commands() if not c.startswith("python3 -m venv")]
 @pytest.mark.parametrize("cmd", COMMANDS)
 def test_readme_command(cmd: str, emulator, workdir: Path) -> None:
     words = argv_of(localised(cmd, emulator))
+    if cmd in RUN_AS_SHOWN_ELSEWHERE:
+        path, name = RUN_AS_SHOWN_ELSEWHERE[cmd]
+        assert f'{name} = "{cmd}"' in path.read_text(), f"{path.name} no longer runs {cmd!r}"
+        return
     if LAB_ONLY.search(cmd):
         parse_only(words)
         return

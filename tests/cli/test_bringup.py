@@ -7,6 +7,9 @@ import io
 import json
 import logging
 import re
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -15,6 +18,7 @@ from kortex_emulator.emulator import Emulator, loopback_config
 from neucf_hw.arm.kortex_arm import UDP_FALLBACK_LOG
 from neucf_hw.cli.bringup import add_arguments, run_bringup
 
+REPO = Path(__file__).resolve().parents[2]
 ALL_CHECKS = ["url", "calibration", "tcp", "session", "udp", "product", "arm_state", "servoing", "limits", "home",
               "square", "stop", "gripper", "camera", "beacons", "arm_camera"]
 
@@ -34,20 +38,28 @@ def emulator():
     emu.stop()
 
 
+README_DRY_RUN = "neucf bringup --dry-run"  # run as the README shows it; test_readme_commands leaves it to this test
+
+
 def test_dry_run_passes_everything() -> None:
-    code, results = run_json(None, dry_run=True)
-    failed = {k: r["detail"] for k, r in results.items() if r["status"] != "pass"}
-    assert code == 0 and not failed, failed
-    assert "Gen3-lite" in results["product"]["detail"]
-    assert max(results["square"]["data"]["corner_errors_cm"]) < 0.2
-    assert results["square"]["data"]["peak_speed_cm_s"] <= 3.3
-    assert results["stop"]["data"]["stop_s"] < 1.0
-    gripper = results["gripper"]["data"]
-    assert abs(gripper["far_reached"] - gripper["far"]) <= 0.01 and abs(gripper["back"] - gripper["start"]) <= 0.01
-    assert results["camera"]["data"]["size"] == [960, 540]  # the dry run's virtual camera
-    assert [b["kind"] for b in results["beacons"]["data"]["beacons"]] == ["TARGET"]
-    x, y = results["beacons"]["data"]["beacons"][0]["table_cm"]
-    assert abs(x - 27.0) < 1.0 and abs(y - 35.0) < 1.0
+    """The README's dry run, as shown (text output), passes every check with the expected figures."""
+    proc = subprocess.run([sys.executable, "-m", "neucf_hw.cli.main", *README_DRY_RUN.split()[1:]],
+                          cwd=REPO, capture_output=True, text=True, timeout=300, stdin=subprocess.DEVNULL)
+    lines = proc.stdout.splitlines()
+    assert proc.returncode == 0 and lines[-1] == f"OK: {len(ALL_CHECKS)} passed, 0 failed, 0 skipped", proc.stdout
+    checks = {line.split()[1]: line for line in lines[:-1]}
+    assert list(checks) == ALL_CHECKS and all(line.startswith("PASS  ") for line in checks.values()), proc.stdout
+    assert "Gen3-lite" in checks["product"]
+    corner_mm, peak = map(float, re.search(r"corner errors <= ([\d.]+) mm, peak speed ([\d.]+) cm/s",
+                                           checks["square"]).groups())
+    assert corner_mm < 2.0 and peak <= 3.3
+    assert float(re.search(r"below 0\.1 cm/s in ([\d.]+) s", checks["stop"]).group(1)) < 1.0
+    assert re.search(r"open \(0\.0\d\d\) in [\d.]+ s and back to (1\.000|0\.99\d) in", checks["gripper"])
+    assert "960x540" in checks["camera"]  # the dry run's virtual camera
+    found = re.findall(r"(\w+) at \(([\d.]+), ([\d.]+)\) cm", checks["beacons"])
+    assert [kind for kind, _, _ in found] == ["TARGET"]
+    assert abs(float(found[0][1]) - 27.0) < 1.0 and abs(float(found[0][2]) - 35.0) < 1.0
+    assert "Traceback" not in proc.stderr, proc.stderr[-2000:]
 
 
 def test_text_output_one_line_per_check_and_nonzero_exit() -> None:
@@ -134,7 +146,7 @@ def test_arm_camera_check_finds_a_misplaced_table(tmp_path) -> None:
     from kortex_emulator.config import MarkerConfig
     from neucf_hw.cli.bringup import Bringup, CheckFailed
 
-    from calib_arm_rig import MISPLACED, REPO
+    from calib_arm_rig import MISPLACED
 
     calib = tmp_path / "lab.yaml"
     shutil.copy(REPO / "calib" / "example.yaml", calib)
