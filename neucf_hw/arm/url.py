@@ -61,10 +61,32 @@ class ArmUrl:
 
 
 def redact_url(url: str) -> str:
-    """``url`` with any password replaced by ``***`` (for messages and logs)."""
+    """``url`` with any password replaced by ``***`` (for messages and logs).
+
+    The user information ends at the last ``@``, wherever it is: a password holding ``/``, ``?``,
+    ``#`` or ``@`` unencoded (a URL parser then reads part of it as path or query) stays hidden too."""
     if not isinstance(url, str):
         return repr(url)
-    return re.sub(r"(^|://)([^:/@]*):[^@/]*@", r"\1\2:***@", url)
+    head, sep, rest = url.partition("://")
+    if not sep:
+        head, rest = "", url
+    at = rest.rfind("@")
+    if at < 0:
+        return url
+    user, colon, _ = rest[:at].partition(":")
+    return f"{head}{sep}{user}{':***' if colon else ''}@{rest[at + 1:]}"
+
+
+def _port_of(parts, shown: str) -> int:
+    try:
+        port = parts.port
+    except ValueError:
+        raise ValueError(f"arm URL {shown!r} has an invalid port; expected {FORM}") from None
+    if port is None:
+        return DEFAULT_PORT
+    if port == 0:
+        raise ValueError(f"arm URL {shown!r} has port 0; give the arm's port (1-65535, the arm's is {DEFAULT_PORT})")
+    return port
 
 
 def parse_arm_url(url: str) -> ArmUrl:
@@ -75,13 +97,13 @@ def parse_arm_url(url: str) -> ArmUrl:
     shown = redact_url(url)
     if not parts.scheme:
         raise ValueError(f"arm URL {shown!r} has no scheme; expected {FORM}")
+    if "@" in url.partition("://")[2] and "@" not in parts.netloc:
+        raise ValueError(f"arm URL {shown!r}: its user or password holds '/', '?' or '#'; write them "
+                         f"percent-encoded (%2F, %3F, %23)")
     host = parts.hostname
     if not host:
         raise ValueError(f"arm URL {shown!r} has no host; expected {FORM}")
-    try:
-        port = parts.port or DEFAULT_PORT
-    except ValueError:
-        raise ValueError(f"arm URL {shown!r} has an invalid port; expected {FORM}") from None
+    port = _port_of(parts, shown)
     if parts.path not in ("", "/"):
         raise ValueError(f"arm URL {shown!r} has a path {parts.path!r}; expected {FORM}")
     username = unquote(parts.username) if parts.username else "admin"

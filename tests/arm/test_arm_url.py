@@ -34,6 +34,8 @@ def test_defaults() -> None:
     ("kortex://h?udp_port=70000", "outside"),
     ("kortex://h?retries=1&retries=2", "given twice"),
     ("kortex://h?spin_us=20000", r"outside \[0, 10000\]"),
+    ("kortex://h:0", "port 0; give the arm's port"),  # not the default port 10000 in silence
+    ("kortex://admin:a/b@h", "percent-encoded"),
 ])
 def test_bad_urls_name_the_problem(url: str, message: str) -> None:
     with pytest.raises(ValueError, match=message):
@@ -50,11 +52,13 @@ def test_unknown_scheme() -> None:
 
 @pytest.mark.parametrize("url", ["kortex://admin:s3cret@h:99999", "kortex://admin:s3cret@h/path",
                                  "kortex://admin:s3cret@h?bogus=1", "kortex://admin:s3cret@h?retries=x",
-                                 "kortex://admin:s3cret@h?watchdog_ms=1", "admin:s3cret@h"])
+                                 "kortex://admin:s3cret@h?watchdog_ms=1", "admin:s3cret@h",
+                                 "kortex://admin:s3cret/x@h:1", "kortex://admin:s3cret?x@h",
+                                 "kortex://admin:s3cret#x@h", "kortex://admin:s@3cret@h/p"])
 def test_url_errors_never_echo_the_password(url) -> None:
     with pytest.raises(ValueError) as err:
         check_arm_url(url)
-    assert "s3cret" not in str(err.value)
+    assert "s3cret" not in str(err.value) and "3cret" not in str(err.value)
 
 
 def test_resolution_order(tmp_path, monkeypatch) -> None:
