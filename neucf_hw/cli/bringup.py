@@ -3,7 +3,8 @@
     neucf bringup --arm kortex://admin:admin@192.168.1.10 --calib calib/lab.yaml [--camera v4l2:///dev/video0]
     neucf bringup --dry-run [--json]          # the same checklist against an emulator started here
 
-One line per check (PASS / FAIL / SKIP and the reason); the exit code is 1 when a check failed.
+One line per check (PASS / FAIL / SKIP and the reason); the exit code is 1 when a check failed,
+2 when the input is wrong (the arm or camera URL, the calibration file): then nothing moves.
 Checks run in order; one whose prerequisite did not pass is skipped and names what it needs.
 Motions are small and slow: Home, a 4 cm square at 3 cm/s around the table centre (approached at
 10 cm/s), a 5 cm/s velocity stream that is stopped, the gripper through its whole stroke and back
@@ -25,11 +26,12 @@ import time
 from dataclasses import asdict, dataclass, field
 from typing import Any, Callable, Iterator, Optional, TextIO
 
-from ..arm import ArmDriver, ArmError, TableFrame, TableFrameError, load_table_frame, open_arm, parse_arm_url
+from ..arm import ArmDriver, ArmError, TableFrame, TableFrameError, check_arm_url, load_table_frame, open_arm
 from ..geometry import SPEED_LIMIT_M_S
 from ..arm.kortex_arm import UDP_FALLBACK_LOG
 from ..arm.url import ArmUrl
 from ..camera.errors import CameraError
+from .errors import EXIT_USAGE, CliError
 
 SQUARE_SIDE_CM = 4.0
 SQUARE_SPEED_CM_S = 3.0
@@ -66,6 +68,10 @@ class _Check:
     run: Callable[[], str]
     needs: tuple[str, ...] = ()
     skip_reason: Callable[[], Optional[str]] = lambda: None
+    moves: bool = False  # the arm moves: never while an input check failed
+
+
+INPUT_CHECKS = ("url", "calibration")  # what the lab typed: a failure here is bad input (exit 2)
 
 
 class Bringup:
@@ -100,15 +106,15 @@ class Bringup:
             _Check("arm_state", "arm state", self.check_arm_state, ("session",)),
             _Check("servoing", "servoing mode", self.check_servoing, ("session",)),
             _Check("limits", "limits", self.check_limits, ("session",)),
-            _Check("home", "Home", self.check_home, motion_needs),
-            _Check("square", "square", self.check_square, ("home",), skip_reason=self._table_missing),
-            _Check("stop", "stop", self.check_stop, ("home",), skip_reason=self._table_missing),
-            _Check("gripper", "gripper", self.check_gripper, ("arm_state", "servoing")),
+            _Check("home", "Home", self.check_home, motion_needs, moves=True),
+            _Check("square", "square", self.check_square, ("home",), skip_reason=self._table_missing, moves=True),
+            _Check("stop", "stop", self.check_stop, ("home",), skip_reason=self._table_missing, moves=True),
+            _Check("gripper", "gripper", self.check_gripper, ("arm_state", "servoing"), moves=True),
             _Check("camera", "camera frames", self.check_camera,
                    skip_reason=lambda: None if self.camera_url else "no --camera given"),
             _Check("beacons", "beacons", self.check_beacons, ("camera", "calibration")),
             _Check("arm_camera", "arm vs camera", self.check_arm_camera, ("home", "camera", "calibration"),
-                   skip_reason=self._table_missing),
+                   skip_reason=self._table_missing, moves=True),
         ]
 
     def _table_missing(self) -> Optional[str]:
@@ -136,6 +142,9 @@ class Bringup:
         missing = [n for n in check.needs if self.results.get(n) is None or self.results[n].status != "pass"]
         if missing:
             return CheckResult(check.name, "skip", f"needs {', '.join(missing)} to pass")
+        wrong = self.wrong_inputs()
+        if check.moves and wrong:
+            return CheckResult(check.name, "skip", f"not moved: {', '.join(wrong)} failed (fix the input first)")
         self.data = {}
         t0 = time.monotonic()
         try:
@@ -149,6 +158,9 @@ class Bringup:
             status, detail = "fail", f"unexpected {type(exc).__name__}: {exc}"
         return CheckResult(check.name, status, detail, round(time.monotonic() - t0, 3), dict(self.data))
 
+    def wrong_inputs(self) -> list[str]:
+        return [n for n in INPUT_CHECKS if n in self.results and self.results[n].status == "fail"]
+
     def close(self) -> None:
         if self.arm is not None:
             try:
@@ -159,7 +171,15 @@ class Bringup:
 
     # ------------------------------------------------------------------ checks
     def check_url(self) -> str:
-        self.url = parse_arm_url(self.arm_url)
+        """The arm URL's form and backend, and the camera URL's form (nothing is opened)."""
+        from ..camera.sources import source_factory
+
+        self.url = check_arm_url(self.arm_url)
+        if self.camera_url is not None:
+            try:
+                source_factory(self.camera_url)
+            except ValueError as exc:
+                raise CheckFailed(f"camera URL: {exc}") from None
         o = self.url.options
         return (f"{self.url.redacted()} (udp_port {o.udp_port}, session timeout {o.session_timeout_ms} ms, "
                 f"watchdog {o.watchdog_ms} ms)")
@@ -495,7 +515,8 @@ def _udp_fallback_reported_here() -> Iterator[None]:
 
 def run_bringup(arm_url: Optional[str], camera: Optional[str] = None, calib: Optional[str] = None,
                 as_json: bool = False, dry_run: bool = False, out: TextIO = sys.stdout) -> int:
-    """Run the checklist; print one line per check (or a JSON list); 0 when no check failed, else 1."""
+    """Run the checklist; print one line per check (or a JSON list); 0 when no check failed, 2 when an
+    input check failed (nothing moved), else 1."""
     emulator = None
     if dry_run:
         emulator = _start_dry_run_emulator(calib)
@@ -503,16 +524,16 @@ def run_bringup(arm_url: Optional[str], camera: Optional[str] = None, calib: Opt
         if camera is None and emulator.scene_port is not None:
             camera = f"emulator://127.0.0.1:{emulator.scene_port}?mode=stream"
     if not arm_url:
-        print("neucf bringup: give --arm URL (or --dry-run)", file=out)
-        return 2
+        raise CliError("bringup: give --arm URL (or --dry-run)", EXIT_USAGE)
 
     def report(r: CheckResult) -> None:
         if not as_json:
             print(_line(r), file=out, flush=True)
 
+    checklist = Bringup(arm_url, camera, calib, dry_run=dry_run, emulator=emulator, report=report)
     try:
         with _udp_fallback_reported_here():
-            results = Bringup(arm_url, camera, calib, dry_run=dry_run, emulator=emulator, report=report).run()
+            results = checklist.run()
     finally:
         if emulator is not None:
             emulator.stop()
@@ -522,6 +543,8 @@ def run_bringup(arm_url: Optional[str], camera: Optional[str] = None, calib: Opt
     else:
         print(f"{'FAILED' if failed else 'OK'}: {sum(r.status == 'pass' for r in results)} passed, {len(failed)} "
               f"failed, {sum(r.status == 'skip' for r in results)} skipped", file=out)
+    if checklist.wrong_inputs():
+        return EXIT_USAGE
     return 1 if failed else 0
 
 

@@ -114,9 +114,34 @@ def test_arm_in_fault(emulator) -> None:
 
 def test_bad_url_and_missing_calibration(tmp_path) -> None:
     code, r = run_json("kortex://admin:admin@127.0.0.1?colour=red")
-    assert code == 1 and r["url"]["status"] == "fail" and "unknown option 'colour'" in r["url"]["detail"]
+    assert code == 2 and r["url"]["status"] == "fail" and "unknown option 'colour'" in r["url"]["detail"]
     code, r = run_json(f"kortex://admin:admin@127.0.0.1:{free_port()}", calib=str(tmp_path / "none.yaml"))
+    assert code == 2
     assert r["calibration"]["status"] == "fail" and "cannot read" in r["calibration"]["detail"]
+
+
+@pytest.mark.parametrize("camera, calib, wrong", [
+    ("bogus://x", None, "url"),  # a camera URL of the wrong form
+    (None, "none.yaml", "calibration"),  # a calibration file that does not read
+])
+def test_wrong_input_moves_nothing(emulator, tmp_path, camera, calib, wrong) -> None:
+    """Bad lab input is bad input (exit 2): the arm is not moved, not even Home or the gripper."""
+    arm, gripper = emulator.core.arm, emulator.core.gripper
+    before = arm.joint_positions_deg().copy(), gripper.state().position
+    code, r = run_json(emulator.url, camera=camera, calib=calib and str(tmp_path / calib))
+    assert code == 2 and r[wrong]["status"] == "fail", r[wrong]
+    for name in ("home", "square", "stop", "gripper", "arm_camera"):
+        assert r[name]["status"] == "skip", (name, r[name])
+    assert "not moved" in r["gripper"]["detail"] or "needs" in r["gripper"]["detail"]
+    assert (arm.joint_positions_deg() == before[0]).all() and gripper.state().position == before[1]
+
+
+def test_bringup_without_an_arm_is_a_usage_error_on_stderr(capsys) -> None:
+    from neucf_hw.cli.main import main
+
+    assert main(["bringup", "--json"]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and "give --arm URL (or --dry-run)" in err and len(err.strip().splitlines()) == 1
 
 
 def test_real_arm_without_calibration_skips_table_motions(emulator) -> None:
