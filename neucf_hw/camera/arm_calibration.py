@@ -138,6 +138,23 @@ class SafeBox:
                 f"z {self.z_m:.3f} m")
 
 
+PLANE_RAISE_MAX_M = 0.30  # a motion plane this far above the file's is a typo, not a choice
+
+
+def check_plane_height(z_m: float, file_z_m: float) -> float:
+    """A motion height given by the user: never below the file's plane, where NeuCF moves (lower,
+    the tool may meet the table), nor more than PLANE_RAISE_MAX_M above it."""
+    if not math.isfinite(z_m):
+        raise ValueError(f"--plane-z-m {z_m} must be a finite height in metres")
+    if z_m < file_z_m - 1e-4:
+        raise ValueError(f"--plane-z-m {z_m:.3f} m is {100 * (file_z_m - z_m):.1f} cm below the calibration's plane "
+                         f"({file_z_m:.3f} m): the tool could meet the table; only a higher plane may be given")
+    if z_m > file_z_m + PLANE_RAISE_MAX_M:
+        raise ValueError(f"--plane-z-m {z_m:.3f} m is more than {100 * PLANE_RAISE_MAX_M:.0f} cm above the "
+                         f"calibration's plane ({file_z_m:.3f} m)")
+    return float(z_m)
+
+
 def table_box(table: TableFrame, z_m: Optional[float] = None, margin_cm: float = 1.0) -> SafeBox:
     """The table's footprint by the current calibration (inset by ``margin_cm``), as a base-frame box."""
     w, h = table.table_size_cm

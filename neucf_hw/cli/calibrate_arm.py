@@ -136,11 +136,12 @@ def marker_config(args: argparse.Namespace):
 
 
 def make_plan(setup: Setup, args: argparse.Namespace):
-    from ..camera.arm_calibration import Plan, SafeBox, check_points, grid_points, table_box
+    from ..camera.arm_calibration import Plan, SafeBox, check_plane_height, check_points, grid_points, table_box
     from ..camera.errors import ArmCalibrationError
 
-    z = setup.table.plane_z_m if args.plane_z_m is None else args.plane_z_m
     try:
+        z = setup.table.plane_z_m if args.plane_z_m is None else check_plane_height(args.plane_z_m,
+                                                                                    setup.table.plane_z_m)
         if args.box:
             x0, x1, y0, y1 = _floats(args.box, 4, "--box", "XMIN,XMAX,YMIN,YMAX in base metres")
             box = SafeBox((x0, x1), (y0, y1), z)
@@ -322,7 +323,7 @@ def add_arguments(subparsers: Any) -> None:
     p.add_argument("--points", help="the points instead, 'x,y;x,y;...' in base metres")
     p.add_argument("--box", help="safe box XMIN,XMAX,YMIN,YMAX in base metres (default: the table's footprint "
                                  "by the current calibration)")
-    p.add_argument("--plane-z-m", type=float, help="height of the motions, base frame (default: the file's plane)")
+    p.add_argument("--plane-z-m", type=float, help="height of the motions, base frame (default: the file's plane; only higher, by at most 30 cm)")
     p.add_argument("--speed-cm-s", type=float, default=DEFAULT_SPEED_CM_S,
                    help=f"tool speed (default {DEFAULT_SPEED_CM_S:g}, at most {MAX_SPEED_CM_S:g})")
     p.add_argument("--frames", type=int, default=FRAMES_PER_POINT, help="frames per point (median)")

@@ -188,6 +188,9 @@ def test_confirmation(emu, tmp_path) -> None:
     (["--marker-hsv", "1,2"], "HSV range"),
     (["--frames", "0"], "frames per point must be at least 1"),
     (["--tolerance-cm", "-1"], "--tolerance-cm -1.0 must be a positive number"),
+    (["--plane-z-m", "-0.3"], "is 30.0 cm below the calibration's plane"),  # into the table
+    (["--plane-z-m", "0.5"], "more than 30 cm above the calibration's plane"),
+    (["--plane-z-m", "nan"], "must be a finite height"),
 ])
 def test_usage_errors_exit_2_without_moving(emu, tmp_path, extra, message) -> None:
     calib = lab_file(tmp_path)
