@@ -15,7 +15,6 @@ Options (all validated; unknown ones are rejected with the expected form):
 """
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass, field
 from urllib.parse import parse_qsl, unquote, urlsplit
 
