@@ -102,12 +102,16 @@ def output_folder(args, prepare: Callable[[argparse.Namespace], Path] = prepare_
     """The folder ``prepare`` makes ready, for the command's body. A command that fails before it
     keeps anything there (no run, an empty log) takes away what it made, so a failed start leaves
     no empty run folder behind; a folder with runs or a log that says something stays."""
+    from ..experiments.records import restore_set_aside
+
     planned = Path(args.out) if args.out else DEFAULT_OUT_BASE
     made = next((p for p in (planned, *planned.parents) if p.exists()), None)
     out = prepare(args)
     try:
         yield out
     except BaseException:
+        if not (out / "results.json").is_file() and restore_set_aside(out):
+            raise  # the set --force was to replace is back in place, as it was
         _take_away_unused(out, stop_at=made)
         raise
 

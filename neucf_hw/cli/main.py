@@ -80,7 +80,12 @@ def _plan(args, default_scenarios: str):
     from ..experiments.scenarios import load_builtin, load_scenario
 
     names = [n.strip() for n in (args.scenario or default_scenarios).split(",") if n.strip()]
+    if not names:
+        raise CliError(f"--scenario {args.scenario!r} names no scenario", 2)
     scenarios = [load_scenario(n) if n.endswith((".yaml", ".yml", ".json")) else load_builtin(n) for n in names]
+    twice = sorted({sc.name for sc in scenarios if [o.name for o in scenarios].count(sc.name) > 1})
+    if twice:  # runs are kept by scenario name: the second would overwrite the first's trajectories
+        raise CliError(f"--scenario: scenario {', '.join(twice)} is given twice (a scenario file's name counts)", 2)
     setups = None
     if args.setups:
         setups = {s.strip() for s in args.setups.split(",") if s.strip()}

@@ -10,6 +10,7 @@ import csv
 import io
 import json
 import math
+import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
@@ -135,9 +136,49 @@ def holds_a_set(out: Path) -> bool:
     return (out / "results.json").exists() or any((out / "trajectories").glob("*.csv"))
 
 
+ASIDE = ".replaced-set"  # the set --force replaces, kept here until the new set keeps its first run
+
+
+def _set_files(out: Path) -> list[Path]:
+    """The files of the set in ``out``, relative to it."""
+    files = [Path(name) for name in SET_FILES if (out / name).is_file()]
+    for sub, pattern in (("trajectories", "*.csv"), ("plots", "*.png")):
+        files += [f.relative_to(out) for f in sorted((out / sub).glob(pattern))]
+    return files
+
+
+def _move_files(src: Path, dst: Path, files: list[Path]) -> None:
+    for rel in files:
+        (dst / rel).parent.mkdir(parents=True, exist_ok=True)
+        (src / rel).replace(dst / rel)
+
+
+def set_aside(out: Path) -> None:
+    """Move the set in ``out`` into ``out/.replaced-set``: it comes back if the new set keeps no run."""
+    _move_files(out, out / ASIDE, _set_files(out))
+
+
+def restore_set_aside(out: Path) -> bool:
+    """Put a replaced set back (the set that replaced it kept no run); True if there was one."""
+    aside = out / ASIDE
+    if not aside.is_dir():
+        return False
+    for rel in _set_files(out):  # what the failed start wrote (its log) gives way to the old set's
+        (out / rel).unlink()
+    _move_files(aside, out, _set_files(aside))
+    shutil.rmtree(aside, ignore_errors=True)
+    return True
+
+
+def drop_set_aside(out: Path) -> None:
+    """The new set kept a run: the set it replaces goes for good."""
+    shutil.rmtree(out / ASIDE, ignore_errors=True)
+
+
 def prepare_out_dir(out: Path, force: bool = False) -> Path:
     """Make ``out`` ready for a new set: refused when it is a file, when a parent is a file, or when
-    it holds another set (unless ``force``, which removes that set's files first)."""
+    it holds another set (unless ``force``: that set is set aside, and removed only once the new
+    set keeps a run; a start that fails before brings it back)."""
     if out.exists() and not out.is_dir():
         raise OutputFolderError(f"output folder {out} is a file")
     for parent in out.parents:
@@ -145,15 +186,13 @@ def prepare_out_dir(out: Path, force: bool = False) -> Path:
             if not parent.is_dir():
                 raise OutputFolderError(f"output folder {out}: {parent} is a file, not a folder")
             break
+    if not holds_a_set(out):
+        restore_set_aside(out)  # a replacement that was killed before it kept a run
     if holds_a_set(out):
         if not force:
             raise OutputFolderError(f"output folder {out} holds another experiment set (results.json); "
                                     f"choose another --out, or add --force to replace it")
-        for name in SET_FILES:
-            (out / name).unlink(missing_ok=True)
-        for sub, pattern in (("trajectories", "*.csv"), ("plots", "*.png")):
-            for f in (out / sub).glob(pattern):
-                f.unlink()
+        set_aside(out)
     make_out_dir(out)
     return out
 
@@ -192,6 +231,8 @@ class ResultsStore:
         self.records.append(rec)
         self.results.append(result)
         write_atomic(self.out_dir / "results.json", json.dumps(self.records, indent=2))
+        if len(self.records) == 1:
+            drop_set_aside(self.out_dir)
         return rec
 
     def finish(self, plots: str = "examples") -> None:

@@ -366,3 +366,32 @@ def test_a_missing_scenario_file_is_bad_input(capsys, tmp_path) -> None:
     assert code == 2 and one_line(err) == f"neucf: cannot read scenario file {tmp_path / 'mine.yaml'}: " \
                                           f"No such file or directory"
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("scenario, message", [(",", "names no scenario"),
+                                               ("static_1,static_1", "scenario static_1 is given twice")])
+def test_a_plan_that_cannot_be_kept_is_refused_and_the_old_set_stays(capsys, tmp_path, scenario, message) -> None:
+    out = tmp_path / "set"
+    (out / "trajectories").mkdir(parents=True)
+    (out / "results.json").write_text("[1]")
+    code, _, err = run_cli(capsys, "run", "--scenario", scenario, "--out", str(out), "--force", "--no-progress")
+    assert code == 2 and message in one_line(err)
+    assert (out / "results.json").read_text() == "[1]"
+
+
+def test_force_keeps_the_old_set_when_the_new_set_fails_before_its_first_run(capsys, tmp_path, monkeypatch) -> None:
+    import neucf_hw.experiments.parallel as parallel
+
+    out = tmp_path / "set"
+    (out / "trajectories").mkdir(parents=True)
+    (out / "results.json").write_text("[1]")
+    (out / "trajectories" / "old.csv").write_text("t_s\n")
+
+    def fail(*args, **kwargs):
+        raise ConnectionError("the emulator went away")
+
+    monkeypatch.setattr(parallel, "run_parallel", fail)
+    code, _, err = run_cli(capsys, "run", "--out", str(out), "--force", "--no-progress")
+    assert code == 1 and "the emulator went away" in one_line(err)
+    assert (out / "results.json").read_text() == "[1]" and (out / "trajectories" / "old.csv").read_text() == "t_s\n"
+    assert sorted(p.name for p in out.iterdir()) == ["results.json", "trajectories"]
