@@ -32,13 +32,15 @@ from typing import Any, Mapping, Optional, Union
 
 from neucf_hw.beacons import BeaconKind
 from ..datafile import read_data_file
-from ..geometry import START_CM
+from ..geometry import START_CM, TABLE_SIZE_CM
 
 SETUPS_DIR = Path(__file__).resolve().parent / "setups"
 REACHABLE_X_CM = (6.0, 46.0)
 REACHABLE_Y_CM = (12.0, 40.0)
 MIN_SEPARATION_CM = 10.0
 DEFAULT_TIME_LIMIT_S = 36.0
+TIME_LIMIT_S = (1.0, 600.0)  # a trial's time limit: long enough for a run, short enough to end
+MAX_BEACON_ID = 2**32 - 1  # the scene's and the tracker's ids are uint32
 DEFAULT_START_CM = START_CM
 ACTIONS = ("place", "move", "remove")
 # when an event fires: t s after the trial start, t s after the controller's own movement onset,
@@ -175,6 +177,14 @@ def _beacon_point(v: Any, where: str) -> tuple[float, float]:
     return x, y
 
 
+def _start_point(v: Any, where: str) -> tuple[float, float]:
+    x, y = _point(v, where)
+    w, h = TABLE_SIZE_CM
+    if not (0.0 <= x <= w and 0.0 <= y <= h):
+        raise ScenarioError(f"{where}: ({x:g}, {y:g}) is off the {w:g} x {h:g} cm table")
+    return x, y
+
+
 def _parse_event(d: Any, where: str, time_limit: float) -> BeaconEvent:
     d = _check_keys(d, where, {"t", "action", "id", "kind", "position_cm", "after", "value"}, {"t", "action", "id"})
     t = _number(d["t"], where + ".t", 0.0)
@@ -194,8 +204,8 @@ def _parse_event(d: Any, where: str, time_limit: float) -> BeaconEvent:
         if action == "place":
             raise ScenarioError(f"{where}.id: 'selected' is only allowed for move and remove")
         bid = -1  # resolved by _parse_setup
-    elif isinstance(bid, bool) or not isinstance(bid, int) or bid < 0:
-        raise ScenarioError(f"{where}.id: expected a non-negative integer or 'selected', got {bid!r}")
+    elif isinstance(bid, bool) or not isinstance(bid, int) or not 0 <= bid <= MAX_BEACON_ID:
+        raise ScenarioError(f"{where}.id: expected an integer in [0, {MAX_BEACON_ID}] or 'selected', got {bid!r}")
     kind = None
     if action == "place":
         if "kind" not in d:
@@ -284,10 +294,8 @@ def _parse_setup(d: Any, where: str, defaults: Mapping[str, Any], min_sep: float
     name = d["name"]
     if not isinstance(name, (str, int)) or str(name) == "":
         raise ScenarioError(f"{where}.name: expected a non-empty string")
-    limit = _number(d.get("time_limit_s", defaults["time_limit_s"]), where + ".time_limit_s", 0.0)
-    if limit <= 0:
-        raise ScenarioError(f"{where}.time_limit_s: must be > 0")
-    start = _point(d.get("start_cm", defaults["start_cm"]), where + ".start_cm")
+    limit = _number(d.get("time_limit_s", defaults["time_limit_s"]), where + ".time_limit_s", *TIME_LIMIT_S)
+    start = _start_point(d.get("start_cm", defaults["start_cm"]), where + ".start_cm")
     if not isinstance(d["events"], list) or not d["events"]:
         raise ScenarioError(f"{where}.events: expected a non-empty list")
     events = [_parse_event(e, f"{where}.events[{i}]", limit) for i, e in enumerate(d["events"])]

@@ -106,6 +106,9 @@ def _bad(mutate):
     (lambda d: d["setups"][0]["events"].insert(1, {"t": 0, "action": "place", "id": 3, "kind": "stop",
                                                    "position_cm": [30, 38]}), r"beacons 1 and 3 are 4\.2 cm apart"),
     (lambda d: d.update(time_limit_s="long"), r"time_limit_s"),
+    (lambda d: d.update(time_limit_s=0.01), r"time_limit_s: 0.01 outside \[1, 600\]"),  # a run needs samples
+    (lambda d: d["setups"][0].update(start_cm=[100, 100]), r"setups\[0\]\.start_cm: \(100, 100\) is off the 52 x 47"),
+    (lambda d: d["setups"][0]["events"][0].update(id=5_000_000_000), r"events\[0\]\.id: expected an integer in"),
 ])
 def test_validation_names_field(mutate, field):
     with pytest.raises(S.ScenarioError, match=field):
