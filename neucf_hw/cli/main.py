@@ -131,7 +131,18 @@ def cmd_experiments(args, default_scenarios: str) -> int:
     peak = max((r["peak_speed_cm_s"] for r in records), default=0.0)
     print(f"{len(records)} runs in {wall:.1f} s wall; peak tool speed {peak:.2f} cm/s; results in {out}/results.json, "
           f"tables in {out}/tables.md, plots in {out}/plots/, log in {out}/neucf.log")
+    _check_scenes_shown(records, out)
     return 0
+
+
+def _check_scenes_shown(records: list[dict], out: Path) -> None:
+    """A set with runs whose scripted beacon events the camera never showed has failed (exit 1)."""
+    missed = [r for r in records if r.get("missed_events")]
+    if missed:
+        r = missed[0]
+        raise CliError(f"{len(missed)} of {len(records)} runs are left out of the tables: the camera did not show "
+                       f"their scripted beacon events (first: {r['scenario']}/{r['setup']} r{r['repeat']} "
+                       f"{r['controller']}: {r['missed_events'][0]}); see missed_events in {out}/results.json", 1)
 
 
 def build_parser() -> argparse.ArgumentParser:

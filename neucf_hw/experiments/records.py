@@ -77,6 +77,7 @@ class TrialResult:
     wall_s: float
     placed: list = field(default_factory=list)  # (kind, (x, y), label) of every placed beacon
     removed_ids: list = field(default_factory=list)
+    missed_events: list = field(default_factory=list)  # scripted events the camera never showed (event_check)
 
     @property
     def operating_time_s(self) -> Optional[float]:
@@ -108,6 +109,7 @@ def record_of(result: TrialResult, trajectory_file: str) -> dict:
     rec["operating_time_s"] = result.operating_time_s
     rec["cue_times_s"] = result.cue_times
     rec["wall_s"] = result.wall_s
+    rec["missed_events"] = list(result.missed_events)  # non-empty: left out of the tables
     rec["trajectory"] = trajectory_file
     return _jsonable(rec)
 

@@ -8,7 +8,7 @@ from typing import Sequence
 import numpy as np
 
 from . import plots
-from .tables import build_tables, to_markdown, write_tables
+from .tables import build_tables, left_out_note, to_markdown, write_tables
 
 log = logging.getLogger(__name__)
 
@@ -87,4 +87,4 @@ def _beacons_for_plot(pair) -> list:
 
 
 def tables_markdown(records: Sequence[dict]) -> str:
-    return "\n\n".join(to_markdown(t, with_paper=True) for t in build_tables(records))
+    return left_out_note(records) + "\n\n".join(to_markdown(t, with_paper=True) for t in build_tables(records))

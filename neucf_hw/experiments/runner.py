@@ -21,7 +21,7 @@ import logging
 import math
 import time
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Callable, Optional
 
@@ -29,9 +29,10 @@ from ..arm import ArmTimeoutError
 from ..control import EndEffectorState, Pace, Phase, TERMINAL_PHASES, make_controller
 from ..neucf import NeuCFParams
 from .beacon_view import BeaconView
+from .event_check import EventCheck
 from .records import ResultsStore, Trajectory, TrialResult, record_of
 from .scenarios import Scenario, Setup
-from .script import EventScript, scene_id_near
+from .script import EventScript, apply_to_layout, scene_id_near
 from .world import World
 
 if TYPE_CHECKING:  # the live view's hooks (neucf_hw/view); None: nobody watches
@@ -118,17 +119,35 @@ class _LoopState:
     hand_cm: Optional[tuple[float, float]] = None  # the last measured tool position
     reached_id: Optional[int] = None
     stopped: bool = False
+    events: EventCheck = field(default_factory=EventCheck)  # did the camera show the scripted scene?
+
+
+def _play(world: World, script: EventScript, st: _LoopState, t0: float) -> None:
+    """The events due, played; each goes to the event check with the scene it changes."""
+    layout = script.layout
+    for e in script.play(world, world.now() - t0, st.onset, st.target_cm, st.hand_cm):
+        st.events.fired(e, layout, world.now() - t0)
+        layout = apply_to_layout(layout, e)
+
+
+def _camera_states(world: World, st: _LoopState, now: float) -> list:
+    """The camera's beacon states, also shown to the event check (``now``: trial time)."""
+    states = world.beacons()
+    missed = st.events.observe(states, world.now(), now)
+    if missed:
+        log.warning("%s: this trial will be left out of the tables", missed)
+    return states
 
 
 def _control_step(world: World, ctrl, script: EventScript, view: BeaconView, base_cm, t0: float,
                   traj: Trajectory, st: _LoopState, observer: Optional["RunObserver"] = None):
     """One control period: events due, feedback, camera, controller, command. Returns (phase, speed, now)."""
     arm = world.arm
-    script.play(world, world.now() - t0, st.onset, st.target_cm, st.hand_cm)
+    _play(world, script, st, t0)
     fb = arm.feedback()
     st.hand_cm = fb.position_cm
     now = world.now() - t0
-    beacons = view(world.beacons(), world.now(), (base_cm, fb.position_cm))
+    beacons = view(_camera_states(world, st, now), world.now(), (base_cm, fb.position_cm))
     for b in beacons:  # the expected outcome of what the camera sees, from the scene script
         value = script.outcome_near(b.table_cm)
         if value is not None:
@@ -182,7 +201,7 @@ def run_trial(world: World, scenario: Scenario, setup: Setup, repeat: int, contr
     placed = [(e.kind.value, e.position_cm, f"#{e.id}") for e in setup.events if e.action == "place"]
     return TrialResult(scenario.name, setup.name, repeat, controller, traj, target_cm, st.stopped, st.onset,
                        settle.end, script.cues, first_place, st.reached_id, time.perf_counter() - wall0,
-                       placed, script.removed)
+                       placed, script.removed, st.events.finish())
 
 
 @dataclass

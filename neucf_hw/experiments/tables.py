@@ -179,7 +179,9 @@ def build_tables(records: Iterable[Mapping[str, Any]], specs: Sequence[TableSpec
         for k in ("scenario", "controller"):
             if k not in r:
                 raise ValueError(f"record {i} has no {k!r} key")
-    recs = [r for r in recs if r["controller"] in CONTROLLERS]  # the paper's tables compare these two
+    # the paper's tables compare these two; a run whose scripted scene the camera never showed
+    # (experiments/event_check.py) measured nothing the tables claim
+    recs = [r for r in recs if r["controller"] in CONTROLLERS and not r.get("missed_events")]
     present = {r["scenario"] for r in recs}
     out = []
     for spec in specs:
@@ -243,12 +245,23 @@ def to_json(tables: Sequence[Table]) -> str:
     return json.dumps([{k: clean(v) for k, v in r.items()} for r in _long_rows(tables)], indent=1)
 
 
+def left_out_note(records: Sequence[Mapping[str, Any]]) -> str:
+    """A line saying which runs the tables leave out, and why ('' when none)."""
+    out = [r for r in records if r.get("missed_events")]
+    if not out:
+        return ""
+    runs = ", ".join(f"{r['scenario']}/{r.get('setup')} r{r.get('repeat')} {r['controller']}" for r in out)
+    return (f"Left out of the tables: {len(out)} run(s) whose scripted beacon events the camera did not "
+            f"show ({runs}); see missed_events in results.json.\n\n")
+
+
 def write_tables(records: Iterable[Mapping[str, Any]], out_dir: str | Path, with_paper: bool = True) -> list[Path]:
     """Write tables.md, tables.csv and tables.json into out_dir; return their paths."""
     d = Path(out_dir)
     d.mkdir(parents=True, exist_ok=True)
+    records = list(records)
     tables = build_tables(records)
-    md = "\n".join(to_markdown(t, with_paper) for t in tables)
+    md = left_out_note(records) + "\n".join(to_markdown(t, with_paper) for t in tables)
     paths = [d / "tables.md", d / "tables.csv", d / "tables.json"]
     paths[0].write_text(md, encoding="utf-8")
     paths[1].write_text(to_csv(tables), encoding="utf-8")

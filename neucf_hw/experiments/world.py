@@ -16,6 +16,7 @@ from ..beacons import BeaconState
 from ..camera.errors import SourceError
 from .lockstep import LockstepExchange
 from .scenarios import BeaconEvent
+from .script import apply_to_layout
 
 log = logging.getLogger(__name__)
 
@@ -167,6 +168,17 @@ class CameraClock:
         return out
 
 
+def operator_words(event: BeaconEvent, layout: dict) -> str:
+    """What the operator is asked to do: the ball by its colour and place, never a bare id (the
+    operator cannot see ids); ``layout`` is the scene the event changes."""
+    from .event_check import describe
+
+    try:
+        return describe(event, layout)[0]
+    except (KeyError, AttributeError):  # not in the scene as prompted: the id is all there is
+        return f"{event.action} beacon {event.id}"
+
+
 class LabWorld(World):
     """A real arm and camera in real time. Beacon events are prompted to the operator, who places
     and removes the balls; the camera is read on its own thread so the 40 Hz control loop never
@@ -190,6 +202,7 @@ class LabWorld(World):
             self.source.close()
             raise
         self._prompt, self._ask, self._on_event = prompt, ask, on_event
+        self._layout: dict = {}  # the scene as prompted: a removal names the ball and where it is
         self._t0 = time.monotonic()
         self._tick: Optional[float] = None
         self._states: list[BeaconState] = []
@@ -235,15 +248,15 @@ class LabWorld(World):
         self._prompt("Clear the table of beacons, then press Enter")
         self._ask()
         self._tick = None
+        self._layout = {}
         with self._lock:
             self.pipeline = self._pipeline_cls(self.calib, self.source)
             self._clock = CameraClock()  # the new pipeline's tracks start their ids again
             self._states = []
 
     def apply(self, event: BeaconEvent) -> None:
-        where = f" at ({event.position_cm[0]:.0f}, {event.position_cm[1]:.0f}) cm" if event.position_cm else ""
-        what = event.kind.value if event.kind else f"beacon {event.id}"
-        self._prompt(f"NOW: {event.action} {what}{where}")
+        self._prompt(f"NOW: {operator_words(event, self._layout)}")
+        self._layout = apply_to_layout(self._layout, event)
         if self._on_event is not None:  # e.g. a scripted operator in tests
             self._on_event(event)
 

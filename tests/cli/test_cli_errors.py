@@ -310,7 +310,7 @@ def test_pace_with_several_jobs_is_refused(capsys, tmp_path) -> None:
 @pytest.mark.parametrize("option, expect", [
     (("--speed-cm-s", "100"), "calibration speed 100.0 cm/s must be in (0, 10]"),
     (("--speed-cm-s", "nan"), "calibration speed nan cm/s must be in (0, 10]"),
-    (("--plane-z-m", "inf"), "safe box height inf m"),
+    (("--plane-z-m", "inf"), "--plane-z-m inf must be a finite height"),
     (("--frames", "0"), "frames per point must be at least 1"),
 ])
 def test_calibrate_arm_refuses_a_bad_plan_before_any_device_opens(capsys, lab_calib, option, expect) -> None:
