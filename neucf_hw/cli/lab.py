@@ -100,8 +100,8 @@ def prepare_output(args) -> Path:
 @contextlib.contextmanager
 def output_folder(args, prepare: Callable[[argparse.Namespace], Path] = prepare_output) -> Iterator[Path]:
     """The folder ``prepare`` makes ready, for the command's body. A command that fails before it
-    keeps anything there (no run, an empty log) takes away what it made, so a failed start leaves
-    no empty run folder behind; a folder with runs or a log that says something stays."""
+    keeps a run there takes away what it made, so a failed start leaves no empty run folder behind;
+    a folder with runs stays."""
     from ..experiments.records import restore_set_aside
 
     planned = Path(args.out) if args.out else DEFAULT_OUT_BASE
@@ -117,13 +117,13 @@ def output_folder(args, prepare: Callable[[argparse.Namespace], Path] = prepare_
 
 
 def _take_away_unused(out: Path, stop_at: Path | None) -> None:
-    """If the command kept nothing in ``out`` (no trajectory, an empty log), remove the empty log
-    and trajectories folder preparing it made, then the folders it made, up to ``stop_at``, that
-    are empty now; anything else (the user's own files) stays."""
+    """If the command kept no run in ``out``, remove the log and trajectories folder preparing it
+    made (a failed start's log holds only its start-up lines; its error is on stderr), then the
+    folders it made, up to ``stop_at``, that are empty now; anything else (the user's own files) stays."""
     log_file, trajectories = out / "neucf.log", out / "trajectories"
     with contextlib.suppress(OSError):
-        if (log_file.is_file() and log_file.stat().st_size) or (trajectories.is_dir() and any(trajectories.iterdir())):
-            return  # a run was kept, or the log says something: keep it all
+        if (out / "results.json").is_file() or (trajectories.is_dir() and any(trajectories.iterdir())):
+            return  # a run was kept: keep it all
         log_file.unlink(missing_ok=True)
         if trajectories.is_dir():
             trajectories.rmdir()
