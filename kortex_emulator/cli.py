@@ -10,13 +10,14 @@ import sys
 import threading
 from dataclasses import replace
 
-from .config import EmulatorConfig
+from .config import DEFAULT_HOST, EmulatorConfig
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="kortex-emulator", description="Kinova Gen3-lite emulator (Kortex API 2.x wire protocol)")
     p.add_argument("--config", help="YAML or JSON file with emulator settings (command-line options override it)")
-    p.add_argument("--host", help="address to bind (default 127.0.0.1)")
+    p.add_argument("--host", help=f"address to bind (default {DEFAULT_HOST}: this machine only; "
+                                  "0.0.0.0 for every interface)")
     p.add_argument("--port", type=int, help="TCP port for RPCs (default 10000; 0 picks a free port)")
     p.add_argument("--udp-port", type=int, help="UDP port for cyclic data (default 10001)")
     p.add_argument("--scene-port", type=int, help="gRPC port of the scene service (default 10010)")
@@ -95,6 +96,9 @@ def main(argv: list[str] | None = None) -> int:
     settle_gc()
     try:
         emulator.start()
+    except ValueError as exc:  # a setting the parts refuse as they start: bad input too
+        print(f"kortex-emulator: cannot start: {exc}", file=sys.stderr)
+        return 2
     except OSError as exc:
         hint = ("another emulator there? pick free ports with --port, --udp-port, --scene-port (0: any free one)"
                 if exc.errno == errno.EADDRINUSE else "check --host")

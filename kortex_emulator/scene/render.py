@@ -40,6 +40,9 @@ Box = tuple[int, int, int, int]  # pixels x0, y0, x1, y1 (end exclusive)
 #: BGR colours of the two beacon kinds (OpenCV hue ~ 11 for orange, ~ 57 for green).
 BALL_BGR = {"target": (20, 115, 245), "stop": (55, 170, 40)}
 
+#: The camera's tilt from vertical (tilt_deg) must stay inside (-MAX_TILT_DEG, MAX_TILT_DEG) degrees.
+MAX_TILT_DEG = 80.0
+
 
 @dataclass(frozen=True)
 class CameraModel:
@@ -62,8 +65,8 @@ class CameraModel:
             raise ValueError(f"focal lengths must be positive, got fx={self.fx} fy={self.fy}")
         if self.height_cm <= 0:
             raise ValueError(f"height_cm must be positive, got {self.height_cm}")
-        if not -80.0 < self.tilt_deg < 80.0:
-            raise ValueError(f"tilt_deg must be within (-80, 80), got {self.tilt_deg}")
+        if not -MAX_TILT_DEG < self.tilt_deg < MAX_TILT_DEG:
+            raise ValueError(f"tilt_deg must be within (-{MAX_TILT_DEG:g}, {MAX_TILT_DEG:g}), got {self.tilt_deg}")
 
     @property
     def principal_point(self) -> tuple[float, float]:
