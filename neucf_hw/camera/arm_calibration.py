@@ -355,7 +355,7 @@ def _require_seen(points: list[PointMeasurement], sampler: MarkerSampler) -> Non
         raise MarkerNotSeenError(
             f"the camera never saw the marker at any of the {reached} points reached: is the cap on the tool, lit, "
             f"and within the colour range {','.join(map(str, hsv.lower))}-{','.join(map(str, hsv.upper))} "
-            f"(--marker-hsv)?")
+            f"(--marker-hsv)? (An emulator draws the cap only when started with --marker.)")
 
 
 # -- calibrate ---------------------------------------------------------------------------------

@@ -233,6 +233,8 @@ def check_numbers(args: argparse.Namespace) -> None:
 def run(args: argparse.Namespace, out: TextIO, ask: Callable[[str], str]) -> int:
     from ..camera.arm_calibration import calibrate_arm, check_plane_scale, check_start, run_check
 
+    if not (args.camera and args.calib):  # after neucf.yaml filled in what it has
+        raise UsageError("give --camera SOURCE and --calib FILE (or camera and calib in neucf.yaml)")
     check_numbers(args)
     setup = load_setup(args.calib, out)
     try:
@@ -315,8 +317,8 @@ def add_arguments(subparsers: Any) -> None:
     p = subparsers.add_parser("calibrate-arm", help="fit the table's placement (table_to_base) with the arm itself",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--arm", help="arm URL, e.g. kortex://admin:admin@192.168.1.10 (or NEUCF_ARM_URL)")
-    p.add_argument("--camera", required=True, help="camera source URL, e.g. v4l2:///dev/video0")
-    p.add_argument("--calib", required=True, help="calibration file (camera corners; table_to_base is written)")
+    p.add_argument("--camera", help="camera source URL, e.g. v4l2:///dev/video0 (or camera in neucf.yaml)")
+    p.add_argument("--calib", help="calibration file (camera corners; table_to_base is written; or calib in neucf.yaml)")
     p.add_argument("--check", action="store_true", help="only compare the camera with the arm at a few points")
     p.add_argument("--yes", action="store_true", help="do not ask before moving (scripts)")
     p.add_argument("--grid", default="3x3", help="points over the table, COLUMNSxROWS (default 3x3)")

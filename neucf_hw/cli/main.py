@@ -179,9 +179,19 @@ def build_parser() -> argparse.ArgumentParser:
     emu = sub.add_parser("emulator", help="run the Gen3-lite emulator (same as kortex-emulator)", add_help=False)
     emu.add_argument("rest", nargs=argparse.REMAINDER)
     for sp in sub.choices.values():  # --log-level also after the sub-command
-        if sp is not emu and "--log-level" not in sp._option_string_actions:
-            sp.add_argument("--log-level", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
+        if sp is not emu:
+            _log_level_anywhere(sp)
     return p
+
+
+def _log_level_anywhere(parser: argparse.ArgumentParser) -> None:
+    """--log-level accepted by ``parser`` and by its own sub-commands (``neucf scene list --log-level``)."""
+    if "--log-level" not in parser._option_string_actions:
+        parser.add_argument("--log-level", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for nested in action.choices.values():
+                _log_level_anywhere(nested)
 
 
 def _fill_from_settings(args) -> None:
@@ -209,12 +219,24 @@ def _dispatch(parser: argparse.ArgumentParser, args) -> int:
     return int(func(args) or 0)
 
 
+def _emulator_argv(argv: list[str]) -> Optional[list[str]]:
+    """kortex-emulator's arguments when the command is ``neucf [--log-level L] emulator ...``, else
+    None. The sub-parser cannot take the emulator's options (argparse refuses options a REMAINDER
+    sub-parser does not know), so the emulator gets them here, with a --log-level given before the
+    sub-command passed on ahead of them (one given after it wins)."""
+    i = 0
+    while i < len(argv) and (argv[i] == "--log-level" or argv[i].startswith("--log-level=")):
+        i += 1 if "=" in argv[i] else 2
+    return argv[:i] + argv[i + 1:] if argv[i:i + 1] == ["emulator"] else None
+
+
 def main(argv: Optional[list[str]] = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    if argv and argv[0] == "emulator":
+    emulator_argv = _emulator_argv(argv)
+    if emulator_argv is not None:
         from kortex_emulator.cli import main as emulator_main
 
-        return emulator_main(argv[1:])
+        return emulator_main(emulator_argv)
     parser = build_parser()
     if not argv:  # a bare `neucf` explains itself instead of running anything
         parser.print_help()

@@ -14,6 +14,7 @@ from neucf_hw.arm import load_table_frame
 from neucf_hw.camera.arm_fit import placement_difference
 from neucf_hw.camera.calibration import load_calibration
 
+from free_ports import free_port
 from calib_arm_rig import (MISPLACED, TABLE, camera_url, hide_marker, lab_file, near, run_cli, tamper, tool_base)
 
 ROW1 = ((0.165, -0.18), (0.165, 0.0), (0.165, 0.18))  # the grid's first row, base frame (m)
@@ -368,3 +369,19 @@ def test_a_point_out_of_reach_is_dropped_and_reported(emu, tmp_path) -> None:
     assert "dropped point 4: not reached" in out and "fit: 3 points" in out
     diff = placement_difference(load_table_frame(calib).matrix, MISPLACED, TABLE)
     assert diff["max_mm"] < 2.0 and abs(diff["rotation_deg"]) < 0.2
+
+
+def test_camera_and_calib_come_from_neucf_yaml_as_for_every_command(tmp_path, monkeypatch, capsys) -> None:
+    """README step 3: commands that take --camera and --calib read them from neucf.yaml."""
+    from neucf_hw.cli.main import main as neucf
+
+    monkeypatch.delenv("NEUCF_CONFIG", raising=False)
+    monkeypatch.chdir(tmp_path)
+    calib = lab_file(tmp_path)
+    argv = ["calibrate-arm", "--arm", f"kortex://admin:admin@127.0.0.1:{free_port()}", "--speed-cm-s", "20"]
+    assert neucf(argv) == 2
+    assert capsys.readouterr().err.strip() == ("neucf calibrate-arm: give --camera SOURCE and --calib FILE (or camera "
+                                               "and calib in neucf.yaml)")
+    (tmp_path / "neucf.yaml").write_text(f"camera: file:///none.png\ncalib: {calib}\n")
+    assert neucf(argv) == 2  # it got as far as the plan: the speed, checked before anything opens
+    assert "calibration speed 20.0 cm/s must be in (0, 10]" in capsys.readouterr().err
