@@ -78,6 +78,9 @@ def go_to_start(world: World, start_cm: tuple[float, float], timeout_s: float = 
             raise RuntimeError(f"could not reach the start point {start_cm}: {result.abort_reason}")
         world.wait(0.2)
         return
+    if math.dist(arm.position_cm(), (x, y)) < 1e-3:  # not even started: a clock that does not run
+        raise RuntimeError(f"the arm did not move toward the start point {start_cm} in {timeout_s:g} s: is it an "
+                           f"emulator started with --lockstep? The lab path runs in real time: start it without")
     raise RuntimeError(f"the arm did not reach the start point {start_cm} within {timeout_s} s")
 
 

@@ -94,3 +94,4 @@ def test_a_set_with_runs_left_out_fails_naming_the_first(tmp_path) -> None:
         _check_scenes_shown([ok, bad], tmp_path)
     assert err.value.code == 1 and "1 of 2 runs are left out" in str(err.value)
     assert "static_1/A r1 polynomial: place target at (27, 35) cm" in str(err.value)
+

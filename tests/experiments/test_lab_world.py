@@ -51,3 +51,29 @@ def test_lab_world_runs_a_trial_in_real_time(tmp_path):
     assert rec["target_cm"] == [27.0, 35.0]
     assert math.hypot(*rec["error_cm"]) < 1.0
     assert rec["peak_speed_cm_s"] <= 25.0
+
+
+def test_an_arm_that_never_moves_to_the_start_point_names_a_clock_that_does_not_run() -> None:
+    """The lab path against an emulator started with --lockstep: nothing advances its clock, so the
+    arm never moves; the error says why instead of only 'did not reach the start point'."""
+    from neucf_hw.arm import ArmTimeoutError
+    from neucf_hw.experiments.runner import go_to_start
+
+    class StillArm:
+        def position_cm(self):
+            return (10.0, 10.0)
+
+        def move_to(self, *args, **kwargs):
+            pass
+
+        def wait_motion(self, timeout_s):
+            raise ArmTimeoutError("not yet")
+
+    class World:
+        arm = StillArm()
+
+        def wait(self, seconds):
+            pass
+
+    with pytest.raises(RuntimeError, match="did not move toward the start point .* started with --lockstep"):
+        go_to_start(World(), (26.0, 4.0), timeout_s=0.05)
