@@ -1,6 +1,7 @@
 """Reading the YAML / JSON files people edit by hand (calibrations, configs), with errors that name the file."""
 from __future__ import annotations
 
+import errno
 import json
 import os
 import stat
@@ -9,23 +10,42 @@ from pathlib import Path
 from typing import Any
 
 
-def write_atomic(path: str | Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder and a rename: a reader
-    sees the old file or the new one, never half of one."""
+def write_atomic(path: str | Path, text: str | bytes) -> None:
+    """Write ``text`` (or bytes: an encoded image) to ``path`` through a temporary file in the same folder and a rename: a reader
+    sees the old file or the new one, never half of one. A replaced file keeps its permissions, a
+    new one gets what the umask gives (as ``open`` would; not the temporary file's 0600), and a
+    symbolic link stays one: its target is replaced."""
     path = Path(path)
-    mode = stat.S_IMODE(path.stat().st_mode) if path.exists() else None
+    if path.is_symlink():
+        path = path.resolve()
+    if path.is_dir():  # said of the user's path, not of the temporary file renamed onto it
+        raise IsADirectoryError(errno.EISDIR, "is a directory", str(path))
+    mode = stat.S_IMODE(path.stat().st_mode) if path.exists() else 0o666 & ~_umask()
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
-        with os.fdopen(fd, "w", newline="") as f:
+        with (os.fdopen(fd, "wb") if isinstance(text, bytes) else os.fdopen(fd, "w", newline="")) as f:
             f.write(text)
             f.flush()
             os.fsync(f.fileno())
-        if mode is not None:  # a replaced file keeps its permissions
-            os.chmod(tmp, mode)
+        os.chmod(tmp, mode)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def _umask() -> int:
+    """The process's umask, read without changing it where Linux says it (os.umask sets it too,
+    which another thread creating a file at that moment would see)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 def read_data_file(path: str | Path, what: str, error: type[Exception] = ValueError) -> Any:
