@@ -14,6 +14,11 @@ class CameraNotFoundError(SourceError):
     """The camera device named in the URL does not exist."""
 
 
+class InputFileError(SourceError, ValueError):
+    """An image, video or folder of images given as input is missing or cannot be decoded: bad input
+    (exit 2), as a bad calibration file is."""
+
+
 class TableNotFoundError(CameraError):
     """Automatic corner finding found no table quadrilateral."""
 

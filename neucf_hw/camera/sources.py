@@ -8,7 +8,10 @@
 
 ``open_source(url)`` returns a FrameSource; ``read()`` gives a Frame or None at the end of the
 stream; sources are iterable and context managers. Timestamps: v4l2 uses time.monotonic() at
-capture; files use index / fps; the emulator uses its own time_s. Unknown options are rejected.
+capture; files use index / fps; the emulator uses its own time_s. Unknown options are rejected, and
+so are numbers that are not finite or out of range (fps up to 1000, width and height up to 16384,
+timeout_s up to 3600). A missing or undecodable file is InputFileError (bad input); an emulator that
+stops answering, or cancels a call this source did not cancel itself, is SourceError.
 """
 from __future__ import annotations
 
@@ -16,6 +19,7 @@ import abc
 import functools
 import glob
 import logging
+import math
 import os
 import time
 from dataclasses import dataclass, field
@@ -26,7 +30,7 @@ from urllib.parse import parse_qsl, unquote, urlsplit
 import cv2
 import numpy as np
 
-from .errors import CameraNotFoundError, SourceError
+from .errors import CameraNotFoundError, InputFileError, SourceError
 
 log = logging.getLogger(__name__)
 
@@ -91,10 +95,12 @@ def _options(url: str, query: str, allowed: dict[str, Callable[[str], Any]], for
     for key, value in parse_qsl(query, keep_blank_values=True):
         if key not in allowed:
             raise ValueError(f"unknown option {key!r} in {url!r}; expected {form}")
+        check = allowed[key]
         try:
-            out[key] = allowed[key](value)
+            out[key] = check(value)
         except ValueError:
-            raise ValueError(f"bad value {value!r} for option {key!r} in {url!r}; expected {form}") from None
+            hint = f" ({check.hint})" if isinstance(check, _Range) else ""
+            raise ValueError(f"bad value {value!r} for option {key!r}{hint} in {url!r}; expected {form}") from None
     return out
 
 
@@ -106,18 +112,28 @@ def _bool(v: str) -> bool:
     raise ValueError(v)
 
 
-def _positive_float(v: str) -> float:
-    f = float(v)
-    if not f > 0:
-        raise ValueError(v)
-    return f
+@dataclass(frozen=True)
+class _Range:
+    """An option's number: parsed by ``parse``, finite, in (low, high]."""
+    parse: Callable[[str], float]
+    low: float
+    high: float
+    unit: str
+
+    @property
+    def hint(self) -> str:
+        return f"a number above {self.low:g} and at most {self.high:g}{self.unit}"
+
+    def __call__(self, v: str) -> Any:
+        x = self.parse(v)
+        if not (math.isfinite(x) and self.low < x <= self.high):
+            raise ValueError(v)
+        return x
 
 
-def _positive_int(v: str) -> int:
-    i = int(v)
-    if i <= 0:
-        raise ValueError(v)
-    return i
+_FPS = _Range(float, 0.0, 1000.0, " frames/s")
+_SIZE = _Range(int, 0, 16384, " px")
+_TIMEOUT = _Range(float, 0.0, 3600.0, " s")
 
 
 def _four_chars(v: str) -> str:
@@ -231,7 +247,7 @@ class ImageFilesSource(_Paced, FrameSource):
     def __init__(self, url: str, paths: list[Path], fps: float = 30.0, loop: bool = False,
                  realtime: bool = False) -> None:
         if not paths:
-            raise SourceError(f"no images in {url!r} (suffixes {', '.join(IMAGE_SUFFIXES)})")
+            raise InputFileError(f"no images in {url!r} (suffixes {', '.join(IMAGE_SUFFIXES)})")
         self.url, self.paths, self.loop = url, paths, loop
         self._init_pacing(fps, realtime)
         self._cache: dict[int, np.ndarray] = {}
@@ -262,7 +278,7 @@ class VideoFileSource(_Paced, FrameSource):
                  realtime: bool = False) -> None:
         cap = cv2.VideoCapture(str(path))
         if not cap.isOpened():
-            raise SourceError(f"cannot open video {path}")
+            raise InputFileError(f"cannot open video {path}")
         self.url, self.path, self.loop, self._cap = url, path, loop, cap
         native = float(cap.get(cv2.CAP_PROP_FPS)) or 30.0
         self._init_pacing(fps or native, realtime)
@@ -288,7 +304,7 @@ class VideoFileSource(_Paced, FrameSource):
 def _open_file(url: str, path: str, opts: dict[str, Any]) -> FrameSource:
     p = Path(path)
     if not p.exists():
-        raise SourceError(f"no such file or directory: {p} (from {url!r})")
+        raise InputFileError(f"no such file or directory: {p} (from {url!r})")
     if p.is_dir():
         files = sorted(q for q in p.iterdir() if q.suffix.lower() in IMAGE_SUFFIXES)
         return ImageFilesSource(url, files, **opts)
@@ -334,7 +350,8 @@ class EmulatorSource(FrameSource):
             raise ValueError(f"encoding {encoding!r} in {url!r}; expected {EMULATOR_FORM}")
         if mode not in EMULATOR_MODES:
             raise ValueError(f"mode {mode!r} in {url!r}; expected {EMULATOR_FORM}")
-        self.url, self._timeout, self._mode = url, timeout_s, mode
+        self.url, self._target, self._timeout, self._mode = url, target, timeout_s, mode
+        self._closed = False  # set by close(): a call it cancels ends the stream, not an error
         self._request = pb.FrameRequest(encoding=enc[encoding])
         self._channel = grpc.insecure_channel(target, options=[("grpc.max_receive_message_length", 64 << 20)])
         self._stub = pbg.SceneStub(self._channel)
@@ -368,6 +385,12 @@ class EmulatorSource(FrameSource):
                                       camera_height_cm=self.camera_height_cm)
 
     def read(self) -> Frame | None:
+        """The next frame; None once this source is closed or the emulator ends the stream it was
+        asked for (status OK). The emulator is a live camera: a call that fails, or is cancelled by
+        anything but this source's own close() (a server that shuts down cancels its calls), is a
+        SourceError."""
+        if self._closed:
+            return None
         try:
             if self._mode == "stream":
                 if self._stream is None:
@@ -378,9 +401,11 @@ class EmulatorSource(FrameSource):
             else:
                 msg = self._stub.GetFrame(self._request, timeout=self._timeout)
         except self._grpc.RpcError as e:
-            if e.code() == self._grpc.StatusCode.CANCELLED:
+            if self._closed and e.code() == self._grpc.StatusCode.CANCELLED:
                 return None
-            raise SourceError(f"emulator frame request failed: {e.code().name} {e.details() or ''}".strip()) from None
+            code, details = e.code().name, e.details() or ""
+            raise SourceError(f"emulator frame request to {self._target} failed: {code}"
+                              + (f" {details}" if details.upper() != code else "")) from None
         return self.frame_of(msg)
 
     def frame_of(self, msg, borrow: bool = False) -> Frame:
@@ -423,6 +448,7 @@ class EmulatorSource(FrameSource):
             raise SourceError(str(e)) from None
 
     def close(self) -> None:
+        self._closed = True
         if self._stream is not None:
             self._stream.cancel()
         if self._ring is not None:
@@ -440,19 +466,19 @@ def source_factory(url: str) -> Callable[[], FrameSource]:
     if scheme == "v4l2":
         if parts.netloc:
             raise ValueError(f"{url!r}: expected {V4L2_FORM} (three slashes)")
-        opts = _options(url, parts.query, {"width": _positive_int, "height": _positive_int,
-                                           "fps": _positive_float, "fourcc": _four_chars}, V4L2_FORM)
+        opts = _options(url, parts.query, {"width": _SIZE, "height": _SIZE,
+                                           "fps": _FPS, "fourcc": _four_chars}, V4L2_FORM)
         return functools.partial(V4L2Source, url, unquote(parts.path), **opts)
     if scheme == "file":
         if parts.netloc not in ("", "localhost"):
             raise ValueError(f"{url!r}: expected {FILE_FORM} (three slashes)")
-        opts = _options(url, parts.query, {"fps": _positive_float, "loop": _bool, "realtime": _bool}, FILE_FORM)
+        opts = _options(url, parts.query, {"fps": _FPS, "loop": _bool, "realtime": _bool}, FILE_FORM)
         return functools.partial(_open_file, url, unquote(parts.path), opts)
     if scheme == "emulator":
         if not parts.hostname or parts.port is None:
             raise ValueError(f"{url!r}: expected {EMULATOR_FORM}")
         opts = _options(url, parts.query, {"encoding": _one_of(*EMULATOR_ENCODINGS),
-                                           "mode": _one_of(*EMULATOR_MODES), "timeout_s": _positive_float},
+                                           "mode": _one_of(*EMULATOR_MODES), "timeout_s": _TIMEOUT},
                         EMULATOR_FORM)
         return functools.partial(EmulatorSource, url, f"{parts.hostname}:{parts.port}", **opts)
     raise ValueError(f"unknown frame source {url!r}; expected one of: {V4L2_FORM} | {FILE_FORM} | "
@@ -466,12 +492,12 @@ def open_source(url: str) -> FrameSource:
 
 def read_image(path: str | Path) -> np.ndarray:
     """A BGR image file; a missing file is said as such (before OpenCV, which would print its own
-    warning line to stderr beside the error)."""
+    warning line to stderr beside the error). Either is InputFileError: bad input."""
     if not Path(path).is_file():
-        raise SourceError(f"no such image file: {path}")
+        raise InputFileError(f"no such image file: {path}")
     img = cv2.imread(str(path), cv2.IMREAD_COLOR)
     if img is None:
-        raise SourceError(f"cannot read image {path} (not an image file OpenCV can decode)")
+        raise InputFileError(f"cannot read image {path} (not an image file OpenCV can decode)")
     return img
 
 

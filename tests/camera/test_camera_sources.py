@@ -35,6 +35,13 @@ def test_missing_v4l2_device_names_it_and_lists_present(tmp_path):
     ("emulator://127.0.0.1:1?mode=push", r"bad value 'push' for option 'mode'"),
     ("v4l2:///dev/video0?fourcc=MJ", r"bad value 'MJ' for option 'fourcc'"),
     ("rtsp://camera/stream", "unknown frame source"),
+    # numbers: finite and in range (timeout_s=inf was accepted, then every request timed out at once)
+    ("emulator://127.0.0.1:1?timeout_s=inf", r"bad value 'inf' for option 'timeout_s' \(a number above 0 and at "
+                                             r"most 3600 s\)"),
+    ("emulator://127.0.0.1:1?timeout_s=nan", r"bad value 'nan' for option 'timeout_s'"),
+    ("file:///tmp/x.png?fps=inf", r"bad value 'inf' for option 'fps'"),
+    ("v4l2:///dev/video0?width=100000", r"bad value '100000' for option 'width'"),
+    ("v4l2:///dev/video0?height=0", r"bad value '0' for option 'height'"),
 ])
 def test_bad_urls_show_expected_form(url, match):
     with pytest.raises(ValueError, match=match):

@@ -321,20 +321,20 @@ def test_calibrate_arm_refuses_a_bad_plan_before_any_device_opens(capsys, lab_ca
     assert code == 2 and expect in one_line(err)
 
 
-@pytest.mark.parametrize("argv, expect", [
-    (["detect", "--image", "{tmp}/missing.png", "--calib", "calib/example.yaml"],
+@pytest.mark.parametrize("argv, code, expect", [  # an image file is input (2), as a calibration file is
+    (["detect", "--image", "{tmp}/missing.png", "--calib", "calib/example.yaml"], 2,
      "no such image file: {tmp}/missing.png"),
-    (["calibrate", "--image", "calib/example.yaml", "--auto", "--out", "{tmp}/c.yaml"],
+    (["calibrate", "--image", "calib/example.yaml", "--auto", "--out", "{tmp}/c.yaml"], 2,
      "cannot read image calib/example.yaml (not an image file OpenCV can decode)"),
-    (["calibrate", "--source", "v4l2:///dev/null", "--auto", "--out", "{tmp}/c.yaml"],  # OpenCV warns on its own
+    (["calibrate", "--source", "v4l2:///dev/null", "--auto", "--out", "{tmp}/c.yaml"], 1,  # OpenCV warns on its own
      "cannot open camera /dev/null with V4L2 (busy, or no permission?)"),
 ])
-def test_a_frame_that_cannot_be_read_is_one_line_on_the_real_stderr(tmp_path, argv, expect) -> None:
+def test_a_frame_that_cannot_be_read_is_one_line_on_the_real_stderr(tmp_path, argv, code, expect) -> None:
     """In a process of its own: OpenCV's own warnings go to file descriptor 2, which capsys does not see."""
     words = [w.format(tmp=tmp_path) for w in argv]
     done = subprocess.run([sys.executable, "-m", "neucf_hw.cli.main", *words], cwd=REPO, capture_output=True,
                           text=True, timeout=120, env={**os.environ, "PYTHONPATH": str(REPO)})
-    assert done.returncode == 1 and done.stdout == ""
+    assert done.returncode == code and done.stdout == ""
     assert done.stderr.strip().splitlines() == [f"neucf: {expect.format(tmp=tmp_path)}"]
     assert not (tmp_path / "c.yaml").exists()
 
