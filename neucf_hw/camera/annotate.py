@@ -1,6 +1,10 @@
-"""Drawing overlays for checking calibration and detection by eye."""
+"""Drawing overlays for checking calibration and detection by eye, and writing them to image files."""
 from __future__ import annotations
 
+import os
+import stat
+import tempfile
+from pathlib import Path
 from typing import Sequence
 
 import cv2
@@ -49,3 +53,41 @@ def draw_beacons(image: np.ndarray, states: Sequence[BeaconState], radius_px: fl
         cv2.putText(out, text, (c[0] + int(radius_px) + 4, c[1]), cv2.FONT_HERSHEY_SIMPLEX, 0.7, col, 2,
                     cv2.LINE_AA)
     return out
+
+
+# -- image files -----------------------------------------------------------------------------
+
+def check_image_name(path: str | Path) -> Path:
+    """``path`` if its suffix names an image format OpenCV writes (.png, .jpg, ...); else ValueError."""
+    p = Path(path)
+    if not p.suffix or not cv2.haveImageWriter(str(p)):
+        raise ValueError(f"{p} is not an image file name OpenCV can write (give one ending in .png or .jpg)")
+    return p
+
+
+def encode_image(image: np.ndarray, path: str | Path) -> bytes:
+    """The image encoded in the format ``path``'s suffix names (nothing is written)."""
+    p = check_image_name(path)
+    ok, buf = cv2.imencode(p.suffix, image)
+    if not ok:
+        raise ValueError(f"{p}: OpenCV could not encode the image as {p.suffix}")
+    return buf.tobytes()
+
+
+def write_image_file(path: str | Path, data: bytes) -> None:
+    """Write encoded image bytes to ``path`` through a temporary file beside it and a rename, so the
+    file is whole at every instant, old or new (``datafile.write_atomic`` does the same for text).
+    A replaced file keeps its permissions; a new one is rw-r--r--, as an image viewer expects."""
+    path = Path(path)
+    mode = stat.S_IMODE(path.stat().st_mode) if path.is_file() else 0o644
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(tmp, mode)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise

@@ -210,14 +210,85 @@ class Calibration:
         return d
 
 
+# -- what a calibration may hold: one set of checks, for the file loader and for calibrate_from_corners
+# (so no calibration is made that the loader refuses). Each raises ValueError saying what is wrong;
+# the loader names the file's field, calibrate_from_corners its argument.
+
+MAX_TABLE_CM = 1000.0  # a table side: at most 10 m
+MAX_CAMERA_CM = 1000.0  # the camera centre: within 10 m of W's origin, at most 10 m above the table
+FOCAL_PX_RANGE = (1.0, 1e6)  # a focal length in pixels
+CORNER_REACH = 1.0  # a corner lies at most this many frame widths (heights) beyond the frame's edges
+
+
+def _finite_number(v: Any) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def check_table_size(ts: Any) -> tuple[float, float]:
+    """The table's (width, height) in cm: two finite numbers, each above 0 and at most MAX_TABLE_CM."""
+    if (not isinstance(ts, (list, tuple)) or len(ts) != 2
+            or not all(_finite_number(v) and 0 < v <= MAX_TABLE_CM for v in ts)):
+        raise ValueError(f"expected [width, height] in cm, each above 0 and at most {MAX_TABLE_CM:g}, "
+                         f"got {list(ts) if isinstance(ts, tuple) else ts!r}")
+    return float(ts[0]), float(ts[1])
+
+
+def check_corners(corners: np.ndarray, resolution: Sequence[int]) -> None:
+    """Each corner a finite pixel position no further than CORNER_REACH frame sizes beyond the frame."""
+    w, h = int(resolution[0]), int(resolution[1])
+    for name, (u, v) in zip(CORNER_ORDER, np.asarray(corners, dtype=float)):
+        if not (math.isfinite(u) and math.isfinite(v)):
+            raise ValueError(f"the {name} corner ({u}, {v}) is not a finite pixel position")
+        if not (-CORNER_REACH * w <= u <= (1 + CORNER_REACH) * w and -CORNER_REACH * h <= v <= (1 + CORNER_REACH) * h):
+            raise ValueError(f"the {name} corner ({u:.6g}, {v:.6g}) px lies far outside the {w}x{h} frame")
+
+
+def check_ball_diameter(ball_cm: Any, table_size_cm: Sequence[float]) -> float:
+    """The ball's diameter in cm: finite, above 0 and below the table's shorter side."""
+    side = min(table_size_cm)
+    if not (_finite_number(ball_cm) and 0 < ball_cm < side):
+        raise ValueError(f"expected a diameter in cm above 0 and below the table's shorter side ({side:g} cm), "
+                         f"got {ball_cm!r}")
+    return float(ball_cm)
+
+
+def check_focal_px(focal_px: Any) -> float:
+    """A focal length in pixels: a finite number in FOCAL_PX_RANGE."""
+    lo, hi = FOCAL_PX_RANGE
+    if not (_finite_number(focal_px) and lo <= focal_px <= hi):
+        raise ValueError(f"expected a focal length in pixels, from {lo:g} to {hi:g}, got {focal_px!r}")
+    return float(focal_px)
+
+
+def check_camera_centre(centre: Sequence[float], ball_diameter_cm: float) -> tuple[float, float, float]:
+    """The camera centre (x, y, height above the table) in W cm: finite, higher than the ball, at most
+    MAX_CAMERA_CM up and within MAX_CAMERA_CM of W's origin."""
+    x, y, h = (float(v) for v in centre)
+    if not all(math.isfinite(v) for v in (x, y, h)):
+        raise ValueError(f"({x}, {y}, {h}) cm is not a finite position")
+    if not ball_diameter_cm < h <= MAX_CAMERA_CM:
+        raise ValueError(f"height {h:.6g} cm must exceed the ball diameter {ball_diameter_cm:g} cm and be at most "
+                         f"{MAX_CAMERA_CM:g} cm")
+    if max(abs(x), abs(y)) > MAX_CAMERA_CM:
+        raise ValueError(f"({x:.6g}, {y:.6g}) cm is more than {MAX_CAMERA_CM:g} cm from the table's origin")
+    return x, y, h
+
+
+def _argument(name: str, check: Any, *args: Any) -> Any:
+    """``check(*args)``, its ValueError naming the argument ``name``."""
+    try:
+        return check(*args)
+    except ValueError as e:
+        raise ValueError(f"{name}: {e}") from None
+
+
 def _camera_centre(M: np.ndarray, H: np.ndarray | None, pp: np.ndarray, focal_px: float | None,
                    camera_height_cm: float | None, ball_diameter_cm: float) -> tuple[float, float, float] | None:
     """Where the camera is above W (cm), for parallax correction: from the focal length (through the
     homography, or the affine map's scale at the principal point), the height given overriding."""
     centre = None
     if focal_px is not None:
-        if not focal_px > 0:
-            raise ValueError(f"focal_px must be positive, got {focal_px}")
+        focal_px = _argument("focal_px", check_focal_px, focal_px)
         if H is not None:
             K = np.array([[focal_px, 0, pp[0]], [0, focal_px, pp[1]], [0, 0, 1.0]])
             centre = tuple(float(v) for v in camera_center_from_homography(H, K))
@@ -225,15 +296,26 @@ def _camera_centre(M: np.ndarray, H: np.ndarray | None, pp: np.ndarray, focal_px
             nadir = apply_affine(M, pp)[0]
             height = focal_px / local_scale_px_per_cm(M, pp)
             centre = (float(nadir[0]), float(nadir[1]), float(height))
+        if camera_height_cm is None:  # the height comes from the focal length: a wrong one shows here
+            try:
+                check_camera_centre(centre, ball_diameter_cm)
+            except ValueError as e:
+                raise ValueError(f"focal_px {focal_px:g} places the camera at {_cm3(centre)} cm: {e} "
+                                 f"(is it the focal length in pixels?)") from None
     if camera_height_cm is not None:
-        if not camera_height_cm > ball_diameter_cm:
-            raise ValueError(f"camera_height_cm must exceed the ball diameter, got {camera_height_cm}")
+        if not _finite_number(camera_height_cm):
+            raise ValueError(f"camera_height_cm: expected a finite number of cm, got {camera_height_cm!r}")
         if centre is None:
             nadir = (apply_homography(H, pp) if H is not None else apply_affine(M, pp))[0]
             centre = (float(nadir[0]), float(nadir[1]), float(camera_height_cm))
         else:
             centre = (centre[0], centre[1], float(camera_height_cm))
+        centre = _argument("camera_height_cm", check_camera_centre, centre, ball_diameter_cm)
     return centre
+
+
+def _cm3(p: Sequence[float]) -> str:
+    return "(" + ", ".join(f"{v:.4g}" for v in p) + ")"
 
 
 def calibrate_from_corners(
@@ -253,9 +335,9 @@ def calibrate_from_corners(
     c = _as_points(corners_px, "corners_px")
     if len(c) not in (3, 4):
         raise ValueError(f"need 3 or 4 corners (bottom-right, bottom-left, top-left[, top-right]), got {len(c)}")
-    ts = (float(table_size_cm[0]), float(table_size_cm[1]))
-    if not (ts[0] > 0 and ts[1] > 0):
-        raise ValueError(f"table size must be positive, got {table_size_cm}")
+    ts = _argument("table_size_cm", check_table_size, tuple(table_size_cm))
+    _argument("corners_px", check_corners, c, resolution)
+    ball_diameter_cm = _argument("ball_diameter_cm", check_ball_diameter, ball_diameter_cm, ts)
     M = affine_from_corners(c, ts)
     wc = table_corners_cm(ts)
     res: dict[str, float] = {
@@ -286,6 +368,14 @@ def _bad(field_name: str, why: str) -> CalibrationError:
     return CalibrationError(f"calibration field '{field_name}': {why}")
 
 
+def _field(field_name: str, check: Any, *args: Any) -> Any:
+    """``check(*args)`` (one of the checks above), its ValueError naming the file's field."""
+    try:
+        return check(*args)
+    except ValueError as e:
+        raise _bad(field_name, str(e)) from None
+
+
 def _matrix(d: dict, key: str, shape: tuple[int, int], prefix: str = "") -> np.ndarray:
     name = prefix + key
     if key not in d or d[key] is None:
@@ -301,13 +391,11 @@ def _matrix(d: dict, key: str, shape: tuple[int, int], prefix: str = "") -> np.n
     return a
 
 
-def _number(d: dict, key: str, prefix: str = "", positive: bool = False) -> float:
+def _number(d: dict, key: str, prefix: str = "") -> float:
     name = prefix + key
     v = d.get(key)
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
         raise _bad(name, f"expected a finite number, got {v!r}")
-    if positive and not v > 0:
-        raise _bad(name, f"must be positive, got {v}")
     return float(v)
 
 
@@ -338,21 +426,18 @@ def _sizes(d: dict) -> tuple[tuple[int, int], tuple[float, float]]:
     if (not isinstance(res, (list, tuple)) or len(res) != 2
             or not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in res)):
         raise _bad("resolution", f"expected [width, height] positive integers, got {res!r}")
-    ts = d.get("table_size_cm")
-    if (not isinstance(ts, (list, tuple)) or len(ts) != 2
-            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0
-                       for v in ts)):
-        raise _bad("table_size_cm", f"expected [width, height] positive cm, got {ts!r}")
-    return (res[0], res[1]), (float(ts[0]), float(ts[1]))
+    return (res[0], res[1]), _field("table_size_cm", check_table_size, d.get("table_size_cm"))
 
 
-def _maps(d: dict, ts: tuple[float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, str]:
+def _maps(d: dict, res: tuple[int, int], ts: tuple[float, float]
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, str]:
     """Corners, the affine map, the homography (or None) and the model, each checked on the corners."""
     corners = d.get("corners_px")
     n = len(corners) if isinstance(corners, (list, tuple)) else 0
     if n not in (3, 4):
         raise _bad("corners_px", f"expected 3 or 4 [u, v] points, got {corners!r}")
     c = _matrix(d, "corners_px", (n, 2))
+    _field("corners_px", check_corners, c, res)
     order = d.get("corner_order")
     if order is not None and list(order) != list(CORNER_ORDER[:n]):
         raise _bad("corner_order", f"expected {list(CORNER_ORDER[:n])}, got {order!r}")
@@ -398,12 +483,10 @@ def _camera(d: dict, ball: float) -> tuple[float | None, tuple[float, float, flo
     if not isinstance(cam, dict):
         raise _bad("camera", f"expected a mapping with focal_px and center_cm, got {cam!r}")
     if cam.get("focal_px") is not None:
-        focal = _number(cam, "focal_px", "camera.", positive=True)
+        focal = _field("camera.focal_px", check_focal_px, cam["focal_px"])
     if cam.get("center_cm") is not None:
         cc = _matrix({"center_cm": [cam["center_cm"]]}, "center_cm", (1, 3), "camera.")[0]
-        if not cc[2] > ball:
-            raise _bad("camera.center_cm", f"height {cc[2]} cm must exceed the ball diameter {ball} cm")
-        centre = (float(cc[0]), float(cc[1]), float(cc[2]))
+        centre = _field("camera.center_cm", check_camera_centre, cc, ball)
     return focal, centre
 
 
@@ -412,9 +495,10 @@ def calibration_from_dict(d: Any) -> Calibration:
     if not isinstance(d, dict):
         raise CalibrationError(f"calibration must be a mapping, got {type(d).__name__}")
     res, ts = _sizes(d)
-    c, M, H, model = _maps(d, ts)
+    c, M, H, model = _maps(d, res, ts)
     residuals = _residuals(d)
-    ball = _number(d, "ball_diameter_cm", positive=True) if "ball_diameter_cm" in d else BALL_DIAMETER_CM
+    ball = _field("ball_diameter_cm", check_ball_diameter, d["ball_diameter_cm"], ts) \
+        if "ball_diameter_cm" in d else BALL_DIAMETER_CM
     focal, centre = _camera(d, ball)
     t2b = _validate_table_to_base(d["table_to_base"]) if d.get("table_to_base") is not None else None
     return Calibration(
@@ -423,21 +507,29 @@ def calibration_from_dict(d: Any) -> Calibration:
         model=model, focal_px=focal, camera_center_cm=centre, ball_diameter_cm=ball, table_to_base=t2b)
 
 
-def save_calibration(cal: Calibration, path: str | Path) -> Path:
-    """Write YAML (or JSON for a .json suffix)."""
+def calibration_text(cal: Calibration, path: str | Path) -> str:
+    """The file ``path`` would hold for ``cal``: YAML (JSON for a .json suffix). It passes the loader's
+    checks first, as it will be read back (CalibrationError naming the field otherwise)."""
     p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
     d = cal.to_dict()
     if not d["name"]:
         d["name"] = p.stem
+    calibration_from_dict(json.loads(json.dumps(d)))
     if p.suffix.lower() == ".json":
-        write_atomic(p, json.dumps(d, indent=2) + "\n")
-    else:
-        import yaml
+        return json.dumps(d, indent=2) + "\n"
+    import yaml
 
-        header = ("# neucf-hw camera calibration: pixel -> table frame W (cm).\n"
-                  "# Corner order: bottom-right (W origin), bottom-left, top-left[, top-right].\n")
-        write_atomic(p, header + yaml.safe_dump(d, sort_keys=False, default_flow_style=None))
+    header = ("# neucf-hw camera calibration: pixel -> table frame W (cm).\n"
+              "# Corner order: bottom-right (W origin), bottom-left, top-left[, top-right].\n")
+    return header + yaml.safe_dump(d, sort_keys=False, default_flow_style=None)
+
+
+def save_calibration(cal: Calibration, path: str | Path) -> Path:
+    """Write ``calibration_text`` atomically (nothing is written when it fails the loader's checks)."""
+    p = Path(path)
+    text = calibration_text(cal, p)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    write_atomic(p, text)
     return p
 
 

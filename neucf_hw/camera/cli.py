@@ -7,23 +7,26 @@ the three argparse subcommands, each with ``set_defaults(handler=...)`` where
 from __future__ import annotations
 
 import argparse
-import sys
 import json
+import os
 import signal
+import sys
 import threading
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
+from urllib.parse import unquote, urlsplit
 
-import cv2
 import numpy as np
 
 from ..beacons import BeaconKind
-from .annotate import draw_beacons, draw_calibration
-from .calibration import CORNER_ORDER, Calibration, calibrate_from_corners, load_calibration, save_calibration
+from ..datafile import write_atomic
+from .annotate import check_image_name, draw_beacons, draw_calibration, encode_image, write_image_file
+from .calibration import (CORNER_ORDER, Calibration, calibrate_from_corners, calibration_text, check_table_size,
+                          load_calibration)
 from .corners import find_table_corners
 from .detect import BeaconDetector, DetectorConfig, colors_with, parse_hsv_range
-from .errors import CalibrationError, CameraError
-from .sources import open_source, read_one
+from .errors import CalibrationError, CameraError, SourceError
+from .sources import IMAGE_SUFFIXES, open_source, read_one
 from .tracking import BeaconTracker
 from ..geometry import TABLE_SIZE_CM
 
@@ -37,6 +40,8 @@ def parse_corners(text: str) -> np.ndarray:
     if len(pts) not in (3, 4) or any(len(p) != 2 for p in pts):
         raise ValueError(f"corners {text!r}: expected 'u,v;u,v;u,v[;u,v]' "
                          f"({', '.join(CORNER_ORDER)})")
+    if not np.all(np.isfinite(pts)):
+        raise ValueError(f"corners {text!r}: every u and v must be a finite number of pixels")
     return np.array(pts, float)
 
 
@@ -74,32 +79,137 @@ def calibrate(source: str | None = None, image: str | Path | None = None, corner
               auto: bool = False, table: Sequence[float] = TABLE_SIZE_CM, out: str | Path = "calib/default.yaml",
               focal_px: float | None = None, camera_height_cm: float | None = None,
               name: str | None = None) -> str:
-    """Calibrate from one frame (of a source URL or an image file); write out and an annotated PNG."""
+    """Calibrate from one frame (of a source URL or an image file); write ``out`` and an annotated PNG
+    beside it (``annotated_path``). Everything is checked, computed and drawn before anything is
+    written: a failure leaves every file as it was, and the input frame is never overwritten."""
     if (source is None) == (image is None):
         raise ValueError("give exactly one of source (a URL) or image (a file)")
     if corners is None and not auto:
         raise ValueError("give corners ('u,v;u,v;u,v[;u,v]'), auto=True, or both (automatic, confirmed by yours)")
-    frame = read_one(source if source is not None else str(image))
-    img = frame.image
-    note = ""
-    if corners is not None and auto:
-        c, note = confirm_corners(find_table_corners(img), parse_corners(corners))
-    else:
-        c = parse_corners(corners) if corners is not None else find_table_corners(img)
-    principal = None
-    if source is not None and source.startswith("emulator://") and focal_px is None and camera_height_cm is None:
-        with open_source(source) as src:  # the virtual camera's own intrinsics: parallax correction
-            focal_px, principal, camera_height_cm = src.focal_px, src.principal_point, src.camera_height_cm
-    out_p = Path(out)
+    given = parse_corners(corners) if corners is not None else None
+    inputs = _input_paths(source, image)
+    out_p = _calibration_out(Path(out), inputs)
+    png = annotated_path(out_p, inputs)
+    img = read_one(source if source is not None else str(image)).image
+    c, note = _table_corners(img, given, auto)
+    focal_px, principal, camera_height_cm = _intrinsics(source, focal_px, camera_height_cm)
     cal = calibrate_from_corners(c, table, (img.shape[1], img.shape[0]),
                                  source=source if source is not None else str(image),
                                  name=name or out_p.stem, focal_px=focal_px, principal_point=principal,
                                  camera_height_cm=camera_height_cm,
                                  table_to_base=_kept_table_to_base(out_p))
-    save_calibration(cal, out_p)
-    png = out_p.with_suffix(".png")
-    cv2.imwrite(str(png), draw_calibration(img, cal))
+    BeaconDetector(cal)  # what detect and the camera service would refuse is refused here
+    text = calibration_text(cal, out_p)
+    drawing = encode_image(draw_calibration(img, cal), png)
+    _make_folder(out_p)
+    _written(png, lambda: write_image_file(png, drawing))
+    _written(out_p, lambda: write_atomic(out_p, text))  # the calibration last: it is what a failure keeps
     return summary(cal) + note + f"\nwrote {out_p} and {png}"
+
+
+def _table_corners(img: np.ndarray, given: np.ndarray | None, auto: bool) -> tuple[np.ndarray, str]:
+    """The corners to calibrate from, and a note for the summary."""
+    if given is not None and auto:
+        return confirm_corners(find_table_corners(img), given)
+    return (given if given is not None else find_table_corners(img)), ""
+
+
+def _intrinsics(source: str | None, focal_px: float | None, camera_height_cm: float | None
+                ) -> tuple[float | None, Any, float | None]:
+    """Focal length, principal point and camera height: the virtual camera's own for an emulator
+    source given neither (parallax correction), else those given."""
+    if source is not None and source.startswith("emulator://") and focal_px is None and camera_height_cm is None:
+        with open_source(source) as src:
+            return src.focal_px, src.principal_point, src.camera_height_cm
+    return focal_px, None, camera_height_cm
+
+
+# -- output files: checked before any work, never an input -------------------------------------
+
+CALIBRATION_SUFFIXES = (".yaml", ".yml", ".json")
+
+
+def annotated_path(out: Path, inputs: Sequence[Path] = ()) -> Path:
+    """Where calibrate draws its check image: beside ``out`` with the suffix .png (calib/lab.yaml ->
+    calib/lab.png); NAME.annotated.png instead when NAME.png is the input frame. ValueError when
+    both would be input (``out`` among a source folder's images) or a directory."""
+    for png in (out.with_suffix(".png"), out.with_name(out.stem + ".annotated.png")):
+        if not _is_input(png, inputs):
+            if png.is_dir():
+                raise ValueError(f"the annotated image {png} (beside --out {out}) would replace a directory; "
+                                 f"give --out another name")
+            return png
+    raise ValueError(f"the annotated image beside --out {out} would go among the input frames in {out.parent}; "
+                     f"give --out in another folder")
+
+
+def _calibration_out(out: Path, inputs: Sequence[Path]) -> Path:
+    if out.is_dir():
+        raise ValueError(f"--out {out} is a directory; give a file name, e.g. --out {out / 'calib.yaml'}")
+    if out.suffix.lower() not in CALIBRATION_SUFFIXES:
+        raise ValueError(f"--out {out}: a calibration file name ends in .yaml, .yml or .json")
+    if _is_input(out, inputs):
+        raise ValueError(f"--out {out} is the input; give another file name")
+    return out
+
+
+def _annotated_out(path: Path, inputs: Sequence[Path]) -> Path:
+    """detect's --annotated image: an image file name, in a folder that exists, not an input."""
+    if path.is_dir():
+        raise ValueError(f"--annotated {path} is a directory; give a file name, e.g. {path / 'annotated.png'}")
+    try:
+        check_image_name(path)
+    except ValueError as e:
+        raise ValueError(f"--annotated {e}") from None
+    if not path.parent.is_dir():
+        raise ValueError(f"--annotated {path}: folder {path.parent} does not exist")
+    if _is_input(path, inputs):
+        raise ValueError(f"--annotated {path} is an input of this command; give another file name")
+    return path
+
+
+def _input_paths(source: str | None, image: str | Path | None) -> list[Path]:
+    """The files (or folder) a frame is read from: the image, or a file:// source's path."""
+    if image is not None:
+        return [Path(image)] if "://" not in str(image) else _input_paths(str(image), None)
+    if source is not None and urlsplit(source).scheme.lower() == "file":
+        return [Path(unquote(urlsplit(source).path))]
+    return []
+
+
+def _is_input(path: Path, inputs: Sequence[Path]) -> bool:
+    """``path`` is one of ``inputs``, or an image among an input folder's images."""
+    for p in inputs:
+        if p.is_dir():
+            if path.suffix.lower() in IMAGE_SUFFIXES and _same_file(path.parent, p):
+                return True
+        elif _same_file(path, p):
+            return True
+    return False
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        if a.exists() and b.exists():
+            return os.path.samefile(a, b)
+        return a.resolve() == b.resolve()
+    except OSError:
+        return False
+
+
+def _make_folder(path: Path) -> None:
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ValueError(f"cannot make output folder {path.parent}: {e.strerror or e}") from None
+
+
+def _written(path: Path, write: Callable[[], None]) -> None:
+    """Run ``write``; an OSError names ``path`` (not the temporary file beside it) and its cause."""
+    try:
+        write()
+    except OSError as e:
+        raise CameraError(f"cannot write {path}: {e.strerror or e}") from None
 
 
 def _kept_table_to_base(out: Path):
@@ -141,12 +251,17 @@ def confirm_corners(found: np.ndarray, given: np.ndarray, tolerance_px: float = 
 def detect(image: str | Path, calib: str | Path | Calibration, as_json: bool = False,
            config: DetectorConfig = DetectorConfig(), annotated: str | Path | None = None) -> str:
     """Detect beacons in one image; text (or JSON) with each beacon's colour and W position."""
+    out = None
+    if annotated is not None:  # checked before any work
+        inputs = _input_paths(None, image) + ([] if isinstance(calib, Calibration) else [Path(calib)])
+        out = _annotated_out(Path(annotated), inputs)
     cal = calib if isinstance(calib, Calibration) else load_calibration(calib)
     frame = read_one(str(image))
     dets = BeaconDetector(cal, config).detect(frame.image)
     states = BeaconTracker(cal.table_size_cm).update(dets, 0.0)
-    if annotated is not None:
-        cv2.imwrite(str(annotated), draw_beacons(frame.image, states))
+    if out is not None:
+        drawing = encode_image(draw_beacons(frame.image, states), out)
+        _written(out, lambda: write_image_file(out, drawing))
     if as_json:
         return json.dumps([{"id": s.id, "kind": s.kind.value, "color": _color(s.kind),
                             "x_cm": round(s.table_cm[0], 3), "y_cm": round(s.table_cm[1], 3),
@@ -180,7 +295,9 @@ def serve(source: str, calib: str | Path | Calibration, port: int = 50061, host:
         frames = server.service._frames
         err = server.service._error
         server.stop()
-    return f"camera service stopped after {frames} frames" + (f": {err}" if err else "")
+    if err:  # the source failed (a camera unplugged, an emulator that shut down): not a clean stop
+        raise SourceError(f"camera service stopped after {frames} frames: {err}")
+    return f"camera service stopped after {frames} frames"
 
 
 # -- argparse wiring -------------------------------------------------------------------------
@@ -190,7 +307,10 @@ def _table(text: str) -> tuple[float, float]:
         w, h = (float(v) for v in text.lower().split("x"))
     except ValueError:
         raise argparse.ArgumentTypeError(f"table size {text!r}: expected WxH in cm, e.g. 52x47") from None
-    return w, h
+    try:
+        return check_table_size((w, h))
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"table size {text!r}: {e}") from None
 
 
 def _config(args: argparse.Namespace) -> DetectorConfig:
@@ -259,7 +379,10 @@ def add_arguments(subparsers: Any) -> None:
                                      "with --auto: rough corners that confirm the automatic ones")
     p.add_argument("--auto", action="store_true", help="find the table corners automatically")
     p.add_argument("--table", type=_table, default=TABLE_SIZE_CM, help="table size WxH cm (default 52x47)")
-    p.add_argument("--out", type=Path, default=Path("calib/default.yaml"), help="output .yaml or .json")
+    p.add_argument("--out", type=Path, default=Path("calib/default.yaml"),
+                   help="the calibration file to write, .yaml, .yml or .json (default calib/default.yaml); the "
+                        "annotated image goes beside it with the suffix .png (NAME.annotated.png when NAME.png "
+                        "is the input frame, which is never overwritten)")
     p.add_argument("--focal-px", type=float, help="camera focal length in pixels (enables parallax correction)")
     p.add_argument("--camera-height-cm", type=float, help="camera height above the table (parallax correction)")
     p.set_defaults(handler=_cmd_calibrate)
@@ -269,7 +392,8 @@ def add_arguments(subparsers: Any) -> None:
     p.add_argument("--image", dest="image_opt", help="the same, as an option")
     p.add_argument("--calib", required=True, type=Path, help="calibration file")
     p.add_argument("--json", action="store_true", help="print JSON")
-    p.add_argument("--annotated", type=Path, help="write an annotated image here")
+    p.add_argument("--annotated", type=Path, help="write an annotated image here (.png or .jpg; its folder must "
+                                                  "exist; not the input image or the calibration file)")
     _color_args(p)
     p.set_defaults(handler=_cmd_detect)
 

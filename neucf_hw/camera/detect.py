@@ -98,6 +98,25 @@ class Detection:
     area_px: float
 
 
+OUTLINE_REACH = 4.0  # the table's image (grown by a ball) may reach this many frame sizes beyond the frame
+
+
+def _grown_outline_px(calib: Calibration) -> np.ndarray:
+    """The table grown by one ball diameter on every side, in pixels. ValueError when the calibration
+    maps it to no sensible place in the frame (the loader's checks keep the corners near the frame;
+    this keeps a steep homography's view of the table's surroundings from overflowing the masks)."""
+    m = calib.ball_diameter_cm
+    tw, th = calib.table_size_cm
+    w, h = calib.resolution
+    grown = np.array([[-m, -m], [tw + m, -m], [tw + m, th + m], [-m, th + m]])
+    with np.errstate(all="ignore"):
+        poly = calib.table_to_pixel(grown)
+    if not np.all(np.isfinite(poly)) or np.abs(poly).max() > OUTLINE_REACH * max(w, h):
+        raise ValueError(f"the calibration maps the table and a ball's width around it far outside its {w}x{h} "
+                         f"frame: recalibrate")
+    return poly
+
+
 class BeaconDetector:
     """Detector bound to one calibration (precomputes the table ROI and scales)."""
 
@@ -105,10 +124,8 @@ class BeaconDetector:
                  reference: np.ndarray | None = None) -> None:
         self.calib, self.config = calib, config
         w, h = calib.resolution
-        m = calib.ball_diameter_cm
         tw, th = calib.table_size_cm
-        grown = np.array([[-m, -m], [tw + m, -m], [tw + m, th + m], [-m, th + m]])
-        poly = calib.table_to_pixel(grown)
+        poly = _grown_outline_px(calib)
         x0, y0 = np.floor(poly.min(axis=0)).astype(int)
         x1, y1 = np.ceil(poly.max(axis=0)).astype(int) + 1
         self.roi = (max(x0, 0), max(y0, 0), min(x1, w), min(y1, h))
@@ -121,6 +138,9 @@ class BeaconDetector:
         f = self.factor
         self.coarse_size = ((rx1 - rx0) // f, (ry1 - ry0) // f)
         cw, ch = self.coarse_size
+        if cw < 1 or ch < 1:
+            raise ValueError(f"only {rx1 - rx0}x{ry1 - ry0} px of the calibrated table (and a ball's width around "
+                             f"it) lie inside the {w}x{h} image: too little to find a ball in")
         mask = np.zeros((ch, cw), np.uint8)
         cpoly = (poly - [rx0, ry0]) / f - (f - 1) / (2.0 * f)
         cv2.fillPoly(mask, [np.round(cpoly * 16).astype(np.int32)], 255, cv2.LINE_8, shift=4)

@@ -79,6 +79,9 @@ BAD_FIELDS = [
     ("table_size_cm", lambda d: d.update(table_size_cm=[52, -47])),
     ("corners_px", lambda d: d.update(corners_px=[[1, 2], [3, 4]])),
     ("corners_px", lambda d: d["corners_px"][1].__setitem__(0, "x")),
+    ("corners_px", lambda d: d["corners_px"][0].__setitem__(0, 1e9)),  # detection crashed in fillPoly
+    ("table_size_cm", lambda d: d.update(table_size_cm=[52, 1e300])),
+    ("ball_diameter_cm", lambda d: d.update(ball_diameter_cm=100.0)),
     ("corner_order", lambda d: d.update(corner_order=["top_left", "bottom_left", "bottom_right", "top_right"])),
     ("affine", lambda d: d["affine"][0].__setitem__(2, 0.0)),
     ("affine", lambda d: d.update(affine=[[1, 2, 3]])),
@@ -88,6 +91,8 @@ BAD_FIELDS = [
     ("residuals_cm.affine_max", lambda d: d["residuals_cm"].update(affine_max=-1)),
     ("camera.focal_px", lambda d: d["camera"].update(focal_px=0)),
     ("camera.center_cm", lambda d: d["camera"].update(center_cm=[1, 2, 3])),
+    ("camera.center_cm", lambda d: d["camera"].update(center_cm=[26, 23.5, 1e7])),
+    ("camera.focal_px", lambda d: d["camera"].update(focal_px=1e-300)),
     ("table_to_base.matrix", lambda d: d["table_to_base"].update(matrix=[[0, 1, 0], [1, 0, 0]])),
     ("table_to_base.matrix", lambda d: d["table_to_base"].update(matrix=[[0, 0.01, 0], [0.01, 0, math.inf]])),
     ("table_to_base.plane_z_m", lambda d: d["table_to_base"].update(plane_z_m="low")),
