@@ -1,9 +1,6 @@
 """Drawing overlays for checking calibration and detection by eye, and writing them to image files."""
 from __future__ import annotations
 
-import os
-import stat
-import tempfile
 from pathlib import Path
 from typing import Sequence
 
@@ -11,6 +8,7 @@ import cv2
 import numpy as np
 
 from ..beacons import BeaconKind, BeaconState, Visibility
+from ..datafile import write_atomic
 from .calibration import CORNER_ORDER, Calibration
 
 KIND_BGR = {BeaconKind.TARGET: (0, 140, 255), BeaconKind.STOP: (0, 200, 0)}
@@ -75,19 +73,5 @@ def encode_image(image: np.ndarray, path: str | Path) -> bytes:
 
 
 def write_image_file(path: str | Path, data: bytes) -> None:
-    """Write encoded image bytes to ``path`` through a temporary file beside it and a rename, so the
-    file is whole at every instant, old or new (``datafile.write_atomic`` does the same for text).
-    A replaced file keeps its permissions; a new one is rw-r--r--, as an image viewer expects."""
-    path = Path(path)
-    mode = stat.S_IMODE(path.stat().st_mode) if path.is_file() else 0o644
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, mode)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """Write encoded image bytes to ``path``, whole at every instant (``datafile.write_atomic``)."""
+    write_atomic(path, data)
