@@ -99,7 +99,7 @@ def calibrate(source: str | None = None, image: str | Path | None = None, corner
                                  camera_height_cm=camera_height_cm,
                                  table_to_base=_kept_table_to_base(out_p))
     BeaconDetector(cal)  # what detect and the camera service would refuse is refused here
-    text = calibration_text(cal, out_p)
+    text = _with_arm_calibration(calibration_text(cal, out_p), out_p, _kept_arm_calibration(out_p))
     drawing = encode_image(draw_calibration(img, cal), png)
     _make_folder(out_p)
     _written(png, lambda: write_image_file(png, drawing))
@@ -223,6 +223,28 @@ def _kept_table_to_base(out: Path):
     data = read_data_file(out, "calibration file", CalibrationError)
     block = data.get("table_to_base") if isinstance(data, dict) else None
     return None if block is None else _validate_table_to_base(block)
+
+
+def _kept_arm_calibration(out: Path) -> dict | None:
+    """The arm_calibration block (how calibrate-arm measured table_to_base, the marker's height
+    among it) of the file being replaced: it goes with the table_to_base block that is kept."""
+    if not out.is_file():
+        return None
+    from ..datafile import read_data_file
+
+    data = read_data_file(out, "calibration file", CalibrationError)
+    block = data.get("arm_calibration") if isinstance(data, dict) and data.get("table_to_base") else None
+    return block if isinstance(block, dict) else None
+
+
+def _with_arm_calibration(text: str, out: Path, block: dict | None) -> str:
+    if block is None:
+        return text
+    if out.suffix.lower() == ".json":
+        return json.dumps({**json.loads(text), "arm_calibration": block}, indent=2) + "\n"
+    import yaml
+
+    return text + yaml.safe_dump({"arm_calibration": block}, sort_keys=False, default_flow_style=None)
 
 
 CONFIRM_TOLERANCE_PX = 10.0

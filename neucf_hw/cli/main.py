@@ -130,7 +130,7 @@ def cmd_experiments(args, default_scenarios: str) -> int:
     print()
     peak = max((r["peak_speed_cm_s"] for r in records), default=0.0)
     print(f"{len(records)} runs in {wall:.1f} s wall; peak tool speed {peak:.2f} cm/s; results in {out}/results.json, "
-          f"tables in {out}/tables.md, plots in {out}/plots/, log in {out}/neucf.log")
+          f"tables in {out}/tables.md, {'' if args.plots == 'none' else f'plots in {out}/plots/, '}log in {out}/neucf.log")
     _check_scenes_shown(records, out)
     return 0
 
@@ -155,12 +155,12 @@ def build_parser() -> argparse.ArgumentParser:
     add_world_arguments(run)
     add_view_options(run)
     run.add_argument("--scenario", help="scenario names or files (default static_1)")
-    run.add_argument("--repeats", type=positive_int, default=1)
+    run.add_argument("--repeats", type=positive_int, default=1, help="repeats of every setup (default 1)")
     exp = sub.add_parser("experiments", help="the paper's scenarios x setups x repeats x controllers")
     add_world_arguments(exp)
     add_view_options(exp)
     exp.add_argument("--scenario", help=f"comma-separated: {DEFAULT_SCENARIOS} (default all) or scenario files")
-    exp.add_argument("--repeats", type=positive_int, default=3)
+    exp.add_argument("--repeats", type=positive_int, default=3, help="repeats of every setup (default 3, the paper's)")
 
     from ..camera.cli import add_arguments as camera_arguments
     from .bringup import add_arguments as bringup_arguments

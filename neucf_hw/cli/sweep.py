@@ -23,7 +23,7 @@ def add_arguments(subparsers: Any) -> None:
     p = subparsers.add_parser("sweep", help="NeuCF parameter sweeps on Ray (local or a cluster)",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("grid", nargs="?", help="the grid file (YAML or JSON)")
-    p.add_argument("--address", help="an existing Ray cluster: 'auto' or HEAD:6379 (default: start Ray locally)")
+    p.add_argument("--address", help="an existing Ray cluster: 'auto', HEAD:6379 or ray://HEAD:10001 (default: start Ray locally)")
     p.add_argument("--workers", type=positive_int, help="actors, one emulator each (default: the cluster's CPUs)")
     p.add_argument("--out", help="output folder (default: a new sub-folder of ./neucf_out)")
     p.add_argument("--force", action="store_true", help="replace the sweep an existing --out folder holds")
