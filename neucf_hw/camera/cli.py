@@ -85,7 +85,8 @@ def calibrate(source: str | None = None, image: str | Path | None = None, corner
     if (source is None) == (image is None):
         raise ValueError("give exactly one of source (a URL) or image (a file)")
     if corners is None and not auto:
-        raise ValueError("give corners ('u,v;u,v;u,v[;u,v]'), auto=True, or both (automatic, confirmed by yours)")
+        raise ValueError("give --corners 'u,v;u,v;u,v[;u,v]' (read off a frame: neucf camera snapshot --source URL "
+                         "--out frame.png), --auto, or both (automatic, confirmed by yours)")
     given = parse_corners(corners) if corners is not None else None
     inputs = _input_paths(source, image)
     out_p = _calibration_out(Path(out), inputs)
@@ -153,18 +154,19 @@ def _calibration_out(out: Path, inputs: Sequence[Path]) -> Path:
     return out
 
 
-def _annotated_out(path: Path, inputs: Sequence[Path]) -> Path:
-    """detect's --annotated image: an image file name, in a folder that exists, not an input."""
+def _annotated_out(path: Path, inputs: Sequence[Path], flag: str = "--annotated") -> Path:
+    """An image to write (detect's --annotated, snapshot's --out): an image file name, in a folder
+    that exists, not an input."""
     if path.is_dir():
-        raise ValueError(f"--annotated {path} is a directory; give a file name, e.g. {path / 'annotated.png'}")
+        raise ValueError(f"{flag} {path} is a directory; give a file name, e.g. {path / 'frame.png'}")
     try:
         check_image_name(path)
     except ValueError as e:
-        raise ValueError(f"--annotated {e}") from None
+        raise ValueError(f"{flag} {e}") from None
     if not path.parent.is_dir():
-        raise ValueError(f"--annotated {path}: folder {path.parent} does not exist")
+        raise ValueError(f"{flag} {path}: folder {path.parent} does not exist")
     if _is_input(path, inputs):
-        raise ValueError(f"--annotated {path} is an input of this command; give another file name")
+        raise ValueError(f"{flag} {path} is an input of this command; give another file name")
     return path
 
 
@@ -292,6 +294,17 @@ def detect(image: str | Path, calib: str | Path | Calibration, as_json: bool = F
         return "no beacons found"
     return "\n".join(f"{_color(s.kind):6s} ({s.kind.value}) at x={s.table_cm[0]:.2f} cm, y={s.table_cm[1]:.2f} cm"
                      f"  [pixel {s.pixel[0]:.1f}, {s.pixel[1]:.1f}]" for s in states)
+
+
+def snapshot(source: str, out: str | Path) -> str:
+    """One frame of ``source`` saved as an image: the rough table corners ``calibrate --corners``
+    takes are read off it (any image viewer shows pixel coordinates)."""
+    path = _annotated_out(Path(out), _input_paths(source, None), "--out")
+    frame = read_one(source)
+    data = encode_image(frame.image, path)
+    _written(path, lambda: write_image_file(path, data))
+    h, w = frame.image.shape[:2]
+    return f"wrote {path} ({w}x{h}): read the table corners off it for calibrate --corners"
 
 
 def _color(kind: BeaconKind) -> str:
@@ -428,3 +441,7 @@ def add_arguments(subparsers: Any) -> None:
     s.add_argument("--host", default="127.0.0.1")
     _color_args(s)
     s.set_defaults(handler=_cmd_serve)
+    s = sub.add_parser("snapshot", help="save one frame, to read the table corners off for calibrate --corners")
+    s.add_argument("--source", required=True, help="frame source URL (v4l2:///dev/video0, emulator://...)")
+    s.add_argument("--out", required=True, type=Path, help="the image to write (.png or .jpg; its folder must exist)")
+    s.set_defaults(handler=lambda args: _run(snapshot, args.source, args.out))

@@ -371,3 +371,28 @@ def test_an_image_that_cannot_be_read_is_bad_input(capsys, lab, command, bad):
     code, _, err = run(capsys, *argv)
     assert code == 2 and str(d / bad) in one_error_line(err)
     assert not (d / "new.yaml").exists()
+
+
+def test_a_snapshot_saves_one_frame_to_read_the_corners_off(tmp_path, capsys) -> None:
+    from neucf_hw.cli.main import main as neucf
+
+    img = np.zeros((54, 96, 3), np.uint8)
+    img[10:20, 30:40] = (10, 200, 30)
+    frame = tmp_path / "in.png"
+    cv2.imwrite(str(frame), img)
+    url = f"file://{frame}"
+    assert neucf(["camera", "snapshot", "--source", url, "--out", str(tmp_path / "snap.png")]) == 0
+    assert "wrote" in capsys.readouterr().out and (cv2.imread(str(tmp_path / "snap.png")) == img).all()
+    for out, message in ((frame, "is an input of this command"), (tmp_path / "snap.txt", "not an image file name"),
+                         (tmp_path / "none" / "s.png", "does not exist")):
+        assert neucf(["camera", "snapshot", "--source", url, "--out", str(out)]) == 2
+        assert message in capsys.readouterr().err
+    assert (cv2.imread(str(frame)) == img).all()
+
+
+def test_calibrate_without_corners_says_how_to_read_them_off_a_frame(tmp_path, capsys) -> None:
+    from neucf_hw.cli.main import main as neucf
+
+    assert neucf(["calibrate", "--image", str(tmp_path / "f.png"), "--out", str(tmp_path / "c.yaml")]) == 2
+    err = capsys.readouterr().err
+    assert "neucf camera snapshot --source URL --out frame.png" in err and "auto=True" not in err
