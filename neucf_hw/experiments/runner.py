@@ -175,12 +175,12 @@ def _control_step(world: World, ctrl, script: EventScript, view: BeaconView, bas
 
 def run_trial(world: World, scenario: Scenario, setup: Setup, repeat: int, controller: str, seed: int = 0,
               duration_s: Optional[float] = None, neucf_params: Optional[NeuCFParams] = None,
-              pace: Optional[Pace] = None, observer: Optional["RunObserver"] = None) -> TrialResult:
+              pace: Optional[Pace] = None, observer: Optional["RunObserver"] = None, note: str = "") -> TrialResult:
     """One trial; ``pace`` (or just ``duration_s``) is the context a controller takes its pace and
-    command path from (default: the position path)."""
+    command path from (default: the position path); ``note`` is said of it to a lab's operator."""
     wall0 = time.perf_counter()
     arm = world.arm
-    world.reset()
+    world.reset(f"{scenario.name}/{setup.name} r{repeat} {controller}{note}")
     arm.stop()
     go_to_start(world, setup.start_cm)
     pace = pace or Pace(duration_s)
@@ -245,7 +245,8 @@ def _single_reach_time(world: World, scenario: Scenario, setup: Setup, repeat: i
     the single reach that paces the others' first leg (and, in a stop setup, their whole reach, so
     both plan the same reach at the same pace and differ only in how they react to the stop)."""
     return run_trial(world, scenario, setup.without_cues(), repeat, controller, seed=seed,
-                     neucf_params=neucf_params, pace=Pace(command=command), observer=observer).operating_time_s
+                     neucf_params=neucf_params, pace=Pace(command=command), observer=observer,
+                     note=" without its cues, to set the others' pace (not recorded)").operating_time_s
 
 
 def run_cell(world: World, plan: ExperimentPlan, scenario: Scenario, setup: Setup, repeat: int,

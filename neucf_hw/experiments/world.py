@@ -34,8 +34,8 @@ class World:
     def wait(self, seconds: float) -> None:
         raise NotImplementedError
 
-    def reset(self) -> None:
-        """Clear the scene and restart the camera tracking before a trial."""
+    def reset(self, trial: str = "") -> None:
+        """Clear the scene and restart the camera tracking before a trial (``trial``: which, in words)."""
 
     def apply(self, event: BeaconEvent) -> None:
         raise NotImplementedError
@@ -244,8 +244,9 @@ class LabWorld(World):
         time.sleep(max(0.0, tick - now))
         self._tick = tick
 
-    def reset(self) -> None:
-        self._prompt("Clear the table of beacons, then press Enter")
+    def reset(self, trial: str = "") -> None:
+        self._prompt(f"Next: {trial}. Clear the table of beacons, then press Enter" if trial
+                     else "Clear the table of beacons, then press Enter")
         self._ask()
         self._tick = None
         self._layout = {}

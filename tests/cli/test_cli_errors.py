@@ -143,7 +143,7 @@ def test_closed_stdin_on_the_lab_path(emulator, lab_calib, tmp_path) -> None:
                           stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=120, cwd=REPO)
     print(f"| lab path, stdin closed | {proc.stderr.strip().splitlines()[-1]} | {proc.returncode} |")
     assert proc.returncode == 2 and "standard input is closed" in proc.stderr and "Traceback" not in proc.stderr
-    assert "Clear the table of beacons, then press Enter" in proc.stderr  # the prompt, on its own line
+    assert "Next: static_1/A r1 neucf. Clear the table of beacons, then press Enter" in proc.stderr  # on its own line
     assert not (tmp_path / "o").exists()  # no run was kept: no folder with a start-up log is left behind
 
 

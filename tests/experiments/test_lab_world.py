@@ -47,7 +47,8 @@ def test_lab_world_runs_a_trial_in_real_time(tmp_path):
         finally:
             world.close()
     rec = record_of(result, "x.csv")
-    assert any("Clear the table" in p for p in prompts) and any("place target" in p for p in prompts)
+    assert "Next: static_1/A r1 polynomial. Clear the table of beacons, then press Enter" in prompts
+    assert "NOW: place target at (27, 35) cm" in prompts
     assert rec["target_cm"] == [27.0, 35.0]
     assert math.hypot(*rec["error_cm"]) < 1.0
     assert rec["peak_speed_cm_s"] <= 25.0
