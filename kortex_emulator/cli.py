@@ -82,7 +82,11 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=getattr(logging, args.log_level),
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     log = logging.getLogger("kortex-emulator")
+    from neucf_hw.grpc_server import grpc_core_speaks_at
+
     from .emulator import Emulator
+
+    grpc_core_speaks_at(getattr(logging, args.log_level))
 
     try:
         cfg = config_from_args(args)

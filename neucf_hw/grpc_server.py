@@ -9,11 +9,21 @@ fails, and ``bind`` says which address is taken.
 from __future__ import annotations
 
 import errno
+import logging
+import os
 from concurrent import futures
 
 import grpc
 
 SERVER_OPTIONS: tuple[tuple[str, int], ...] = (("grpc.so_reuseport", 0),)
+
+
+def grpc_core_speaks_at(level: int) -> None:
+    """gRPC's C core writes its own errors to stderr (a port in use gives an 'add_port.cc' line beside
+    our one-line error); a command line keeps them for --log-level DEBUG, or GRPC_VERBOSITY set by
+    the user. It reads the variable when it starts, at the first server or channel."""
+    if level > logging.DEBUG:
+        os.environ.setdefault("GRPC_VERBOSITY", "NONE")
 
 
 def new_server(thread_prefix: str, workers: int = 8) -> grpc.Server:

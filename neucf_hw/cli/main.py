@@ -38,6 +38,9 @@ def _setup_logging(level: str) -> None:
         raise CliError(f"--log-level {level!r} is not one of DEBUG, INFO, WARNING, ERROR", 2)
     logging.basicConfig(level=numeric, format=LOG_FORMAT)
     _opencv_speaks_at(numeric)
+    from ..grpc_server import grpc_core_speaks_at
+
+    grpc_core_speaks_at(numeric)
     for h in logging.getLogger().handlers:  # the console shows the level asked for, even when
         if h.level == logging.NOTSET:  # a run folder's log takes more
             h.setLevel(numeric)

@@ -61,6 +61,8 @@ def test_the_emulator_command_names_the_port_in_use(first) -> None:
     assert done.returncode == 1 and "Traceback" not in done.stderr
     assert lines and f"cannot bind the scene service to 127.0.0.1:{first.scene_port}" in lines[-1]
     assert "pick free ports with --port, --udp-port, --scene-port" in lines[-1]
+    # the one line, not gRPC's own as well ("E1225 ... add_port.cc:83] Failed to add port to server")
+    assert "add_port" not in done.stderr and done.stderr.splitlines()[-1] == lines[-1], done.stderr
 
 
 def test_the_camera_service_names_the_port_in_use(first, tmp_path) -> None:
