@@ -87,7 +87,7 @@ class EmulatorWorld(World):
     def wait(self, seconds: float) -> None:
         self._time = self._lockstep.advance(seconds)
 
-    def reset(self) -> None:
+    def reset(self, trial: str = "") -> None:
         self.scene.ClearBeacons(self._pb.Empty(), timeout=5.0)
         self.pipeline = self._pipeline_cls(self.calib)
         self._last_frame_t = -1e9
