@@ -10,6 +10,7 @@ from typing import Callable, Iterator, Optional, Sequence
 
 from google.protobuf.message import Message as PbMessage
 
+from ..geometry import CARTESIAN_ACCEL_CM_S2
 from ..kortex import interrupts
 from ..kortex.errors import KortexConnectionError, KortexError
 from ..kortex.ids import BASE, uid
@@ -59,6 +60,7 @@ class KortexArm(ArmDriver):
         # velocity streaming and its watchdog
         self._last_velocity_t = 0.0
         self._streaming = False
+        self._stream_lost = False  # the connection was lost under a velocity stream (set_velocity says so)
         self.monitor = CommandMonitor(self.options.accel_limit_cm_s2)
         self._watchdog_stop = threading.Event()
         self._watchdog = threading.Thread(target=self._watch, name="arm-watchdog", daemon=True)
@@ -129,6 +131,7 @@ class KortexArm(ArmDriver):
 
     def _on_lost(self, exc: BaseException) -> None:
         self._lost = exc
+        self._stream_lost = self._stream_lost or self._streaming  # said at the next command
         log.error("connection to %s lost: %s", self.url.redacted(), exc)
 
     def _reconnect(self) -> None:
@@ -146,6 +149,7 @@ class KortexArm(ArmDriver):
                     self._connect()
                     self._router.call(uid("Base.Stop"), timeout=self.options.rpc_timeout_s)
                     log.warning("reconnected to %s and stopped the arm", self.url.redacted())
+                    self._end_stream()  # the stream starts again from rest, as the arm now is
                     return
                 except KortexError as exc:
                     last = exc
@@ -463,13 +467,32 @@ class KortexArm(ArmDriver):
         vx_cm_s, vy_cm_s = self._keep_on_table(*asked)
         if (vx_cm_s, vy_cm_s) != asked:
             self.monitor.reset((vx_cm_s, vy_cm_s))
-        vx, vy = self.table.velocity_to_base(vx_cm_s, vy_cm_s)
+        self._raise_if_stream_lost()
         cmd = Base_pb2.TwistCommand(reference_frame=Common_pb2.CARTESIAN_REFERENCE_FRAME_BASE)
-        cmd.twist.linear_x, cmd.twist.linear_y = vx, vy
+        cmd.twist.linear_x, cmd.twist.linear_y = self._base_velocity(vx_cm_s, vy_cm_s)
+        # live before it is sent: an answer that comes late (or a Ctrl-C meanwhile) leaves the
+        # watchdog and close() to stop an arm that took the command
+        self._last_velocity_t = time.monotonic()
+        self._streaming = self._streaming or vx_cm_s != 0.0 or vy_cm_s != 0.0
         self._call("Base.SendTwistCommand", cmd, motion=True)
         self._last_velocity_t = time.monotonic()
         self._streaming = vx_cm_s != 0.0 or vy_cm_s != 0.0
         return vx_cm_s, vy_cm_s
+
+    def _base_velocity(self, vx_cm_s: float, vy_cm_s: float) -> tuple[float, float]:
+        """A table-frame velocity in the base frame (m/s), within the speed cap there too (a table
+        frame may stretch by a few per cent)."""
+        vx, vy = self.table.velocity_to_base(vx_cm_s, vy_cm_s)
+        speed, cap = math.hypot(vx, vy), self.max_speed_cm_s / 100.0
+        return (vx * cap / speed, vy * cap / speed) if speed > cap else (vx, vy)
+
+    def _raise_if_stream_lost(self) -> None:
+        """A velocity stream the connection was lost under is not picked up again in silence."""
+        if self._stream_lost:
+            self._stream_lost = False
+            raise ArmConnectionError("the connection was lost while velocities streamed; it is restored and the "
+                                     "arm was stopped", sub_code="DEVICE_DISCONNECTED",
+                                     hint="Re-issue the stream: it starts again from rest")
 
     @property
     def track_gain_per_s(self) -> float:
@@ -482,16 +505,24 @@ class KortexArm(ArmDriver):
             return self.position_cm()
         return x, y
 
-    def _keep_on_table(self, vx: float, vy: float, horizon_s: float = 0.15) -> tuple[float, float]:
-        """Zero the velocity components that would carry the tool past the table edge (with margin)."""
+    def _keep_on_table(self, vx: float, vy: float, horizon_s: float = 0.25) -> tuple[float, float]:
+        """Zero the velocity components that would carry the tool past the table edge (with margin):
+        where it would be after ``horizon_s`` (the feedback's age, the command's way to the arm)
+        and the braking distance at the arm's deceleration."""
         x, y = self.tracked_position_cm()
         w, h = self.table.table_size_cm
         m = self.margin_cm
-        if (x + vx * horizon_s < m and vx < 0) or (x + vx * horizon_s > w - m and vx > 0):
+        ex, ey = x + self._stopping_cm(vx, horizon_s), y + self._stopping_cm(vy, horizon_s)
+        if (ex < m and vx < 0) or (ex > w - m and vx > 0):
             vx = 0.0
-        if (y + vy * horizon_s < m and vy < 0) or (y + vy * horizon_s > h - m and vy > 0):
+        if (ey < m and vy < 0) or (ey > h - m and vy > 0):
             vy = 0.0
         return vx, vy
+
+    def _stopping_cm(self, v: float, horizon_s: float) -> float:
+        """How far (signed) the tool goes along one axis at ``v`` before it can be at rest."""
+        accel = self.options.accel_limit_cm_s2 or CARTESIAN_ACCEL_CM_S2
+        return v * horizon_s + v * abs(v) / (2.0 * accel)
 
     def _watch(self) -> None:
         """Stop the arm once a velocity stream has had no command for ``watchdog_ms``. It sleeps

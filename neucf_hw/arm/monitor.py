@@ -1,7 +1,8 @@
 """Command monitor: a velocity stream the arm can follow (client-side safety, like the speed cap).
 
 A velocity command whose change from the last one implies more than the arm's Cartesian
-acceleration limit is limited to it: the arm would saturate anyway, and a jump in the command
+acceleration limit is limited to it (slowing down along the same direction, and stopping, are not:
+the arm brakes within its own limits): the arm would saturate anyway, and a jump in the command
 (a controller's transient, a stale plan replayed after a stall) is exactly what should not
 reach an arm next to a person. The change is bounded by the acceleration times the arm's 40 Hz
 command period whatever the time since the last command: the arm has already converged on the
@@ -30,6 +31,18 @@ def limit_change(v: tuple[float, float], v_prev: tuple[float, float], max_change
     return v_prev[0] + dx * s, v_prev[1] + dy * s
 
 
+def slows_down(v: tuple[float, float], v_prev: tuple[float, float]) -> bool:
+    """``v`` is ``v_prev`` scaled by a factor in [0, 1]: the same direction, slower, or at rest.
+    Limiting it would keep the arm going (a last command of 0 sent as 23.75 cm/s ran on until the
+    watchdog); the arm decelerates within its own limits."""
+    if v == (0.0, 0.0):
+        return True
+    dot = v[0] * v_prev[0] + v[1] * v_prev[1]
+    cross = v[0] * v_prev[1] - v[1] * v_prev[0]
+    prev2 = v_prev[0] ** 2 + v_prev[1] ** 2
+    return prev2 > 0.0 and 0.0 <= dot <= prev2 and abs(cross) <= 1e-9 * prev2
+
+
 class CommandMonitor:
     """Limits the change of a velocity stream to ``accel_cm_s2`` (0 = off) and logs each limiting
     (at most once a second, with a count)."""
@@ -55,7 +68,7 @@ class CommandMonitor:
         self._last = velocity
 
     def apply(self, v: tuple[float, float]) -> tuple[float, float]:
-        if not self.enabled:
+        if not self.enabled or slows_down(v, self._last):  # a stop is never held back: the arm brakes
             self._last = v
             return v
         out = limit_change(v, self._last, self.accel_cm_s2 * self.min_period_s)

@@ -1,0 +1,117 @@
+"""Velocity streaming on the driver's safety path (found by an audit, measured by the emulator's
+ground truth): a stop is sent as a stop, the table edge holds at full speed, a twist answered late
+is still watched, and a stream the connection was lost under does not pick up again in silence."""
+from __future__ import annotations
+
+import math
+import socket
+import time
+
+import pytest
+
+from kortex_emulator.emulator import Emulator, loopback_config
+from neucf_hw.arm import ArmConnectionError, ArmTimeoutError, TableFrame, open_arm
+from neucf_hw.arm.monitor import CommandMonitor, slows_down
+from neucf_hw.arm.url import parse_arm_url
+from neucf_hw.arm.kortex_arm import KortexArm
+
+
+def test_a_stop_or_a_slower_command_along_the_stream_is_never_held_back() -> None:
+    monitor = CommandMonitor(50.0)
+    v = (0.0, 0.0)
+    while v != (0.0, 25.0):
+        v = monitor.apply((0.0, 25.0))
+    assert monitor.apply((0.0, 0.0)) == (0.0, 0.0)  # was sent as (0, 23.75): the arm ran on 10 cm
+    monitor.reset((0.0, 20.0))
+    assert monitor.apply((0.0, 5.0)) == (0.0, 5.0)
+    assert monitor.apply((5.0, 5.0)) == pytest.approx((1.25, 5.0))  # a turn is a change like any other
+    assert not slows_down((0.0, -5.0), (0.0, 20.0)) and slows_down((0.0, 0.0), (3.0, 4.0))
+    assert not slows_down((0.0, 10.0), (0.0, 0.0))  # from rest is a start, not a slowing
+
+
+def test_the_speed_cap_holds_in_the_base_frame_of_a_stretched_table() -> None:
+    stretched = TableFrame(matrix=[[0.0, 0.0104, 0.085], [0.0104, 0.0, -0.26]])  # 4 %: a calibration accepts it
+    arm = KortexArm(parse_arm_url("kortex://127.0.0.1"), stretched, connect=False)
+    vx, vy = arm._base_velocity(25.0, 0.0)
+    assert math.hypot(vx, vy) == pytest.approx(0.25)  # was 0.26 m/s
+
+
+@pytest.fixture
+def emu():
+    e = Emulator(loopback_config(lockstep=False, scene_port=None)).start()
+    yield e
+    e.stop()
+
+
+def ground_truth_w(emu, arm) -> tuple[float, float]:
+    x, y = emu.core.arm.tool_pose()[:2]
+    return arm.table.to_table(x, y)
+
+
+def stream(arm, v: tuple[float, float], seconds: float, emu=None) -> list[tuple[float, float]]:
+    """The runner's pattern: feedback, then a command, every 20 ms; the ground truth on the way."""
+    seen, end = [], time.monotonic() + seconds
+    while time.monotonic() < end:
+        arm.feedback()
+        arm.set_velocity(*v)
+        if emu is not None:
+            seen.append(ground_truth_w(emu, arm))
+        time.sleep(0.02)
+    return seen
+
+
+def test_full_speed_toward_the_edge_stops_inside_the_margin(emu) -> None:
+    arm = open_arm(emu.url, calib=TableFrame(table_size_cm=(52.0, 30.0)))
+    try:
+        arm.move_to(26.0, 12.0)
+        seen = stream(arm, (0.0, 25.0), 2.5, emu)
+        time.sleep(0.5)
+        seen.append(ground_truth_w(emu, arm))
+    finally:
+        arm.close()
+    y_max = max(y for _, y in seen)
+    print(f"\ntoward the 30 cm edge at 25 cm/s: the tool got to y = {y_max:.2f} cm (margin at 29)")
+    assert y_max <= 29.0  # the look-ahead ignored braking: 33.0 cm, 3 cm off the table
+
+
+def test_a_twist_answered_late_is_still_watched(monkeypatch) -> None:
+    from kortex_emulator.services.base_service import BaseService
+
+    real, slow = BaseService.send_twist, {}
+
+    def late(self, conn, msg):
+        answer = real(self, conn, msg)
+        if slow.pop("once", False):
+            time.sleep(0.5)  # the arm took the twist; its answer comes after the driver gave up
+        return answer
+
+    monkeypatch.setattr(BaseService, "send_twist", late)  # before the emulator binds its handlers
+    emu = Emulator(loopback_config(lockstep=False, scene_port=None)).start()
+    arm = open_arm(emu.url + "&rpc_timeout_s=0.3")
+    try:
+        arm.move_to(15.0, 15.0)
+        slow["once"] = True
+        with pytest.raises(ArmTimeoutError):
+            arm.set_velocity(1.25, 0.0)
+        start = ground_truth_w(emu, arm)
+        time.sleep(2.0)
+        moved = math.dist(start, ground_truth_w(emu, arm))
+    finally:
+        arm.close()
+        emu.stop()
+    print(f"\na twist answered late: the tool went {moved:.2f} cm more")
+    assert moved < 0.6  # the watchdog stops it (300 ms); it ran on: 4.1 cm in 3 s, 7.8 in 6
+
+
+def test_a_stream_the_connection_was_lost_under_starts_again_from_rest_and_says_so(emu) -> None:
+    arm = open_arm(emu.url)
+    try:
+        arm.move_to(20.0, 15.0)
+        stream(arm, (0.0, 10.0), 1.0)
+        arm._router.transport._sock.shutdown(socket.SHUT_RDWR)  # the cable, pulled and put back
+        time.sleep(0.1)
+        with pytest.raises(ArmConnectionError, match="lost while velocities streamed"):
+            arm.set_velocity(0.0, 10.0)
+        assert arm.set_velocity(0.0, 10.0) == pytest.approx((0.0, 1.25))  # from rest, as the arm now is
+    finally:
+        arm.close()
