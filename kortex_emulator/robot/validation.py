@@ -10,6 +10,8 @@ waypoint at a time, so that ``validate_waypoints`` can report every problem.
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass
 from typing import Sequence, Union
 
@@ -181,8 +183,9 @@ def waypoint_problems(kin: Kinematics, lim: Limits, cfg: RobotConfig, q_start: n
         try:
             if isinstance(w, CartesianWaypoint):
                 target = pose_to_se3(vector(w.pose, 6, "pose"))
-                if w.blending_radius < 0:
-                    raise MotionError("INVALID_PARAM", "negative blending radius")
+                if not (math.isfinite(w.blending_radius) and w.blending_radius >= 0):  # NaN crashed the planner
+                    raise MotionError("INVALID_PARAM", f"blending radius {w.blending_radius} m must be a finite "
+                                                       f"length >= 0")
                 if w.max_linear_speed is not None:
                     checked_speed(w.max_linear_speed, cfg.speed_limit, "linear speed (m/s)")
                 if w.max_angular_speed is not None:

@@ -70,3 +70,10 @@ def translate(exc: KortexError, doing: str) -> ArmError:
         }
         return ArmCommandError(f"{doing}: {exc}", exc.error_code, exc.sub_code, hint=hints.get(name, ""))
     return ArmError(f"{doing}: {exc.message}", exc.error_code, exc.sub_code)
+
+
+def check_timeout(timeout_s: float) -> None:
+    """A wait's timeout: a finite number of seconds >= 0 (a NaN one never expired)."""
+    if isinstance(timeout_s, bool) or not isinstance(timeout_s, (int, float)) or not 0.0 <= timeout_s < float("inf"):
+        raise ArmCommandError(f"timeout_s {timeout_s!r} must be a finite number of seconds >= 0",
+                              sub_code="INVALID_PARAM")

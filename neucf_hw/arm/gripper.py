@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from typing import Callable, Optional
 
 from ..pb import Base_pb2, BaseCyclic_pb2
-from .errors import ArmCommandError, ArmTimeoutError
+from .errors import ArmCommandError, ArmTimeoutError, check_timeout
 
 GRIPPER_OPEN = 0.0
 GRIPPER_CLOSED = 1.0
@@ -75,6 +75,8 @@ class Gripper:
         if not (isinstance(position, (int, float)) and not isinstance(position, bool) and math.isfinite(position)
                 and 0.0 <= position <= 1.0):
             raise _position_error(position)
+        if wait:
+            check_timeout(timeout_s)  # before the fingers move
         cmd = Base_pb2.GripperCommand(mode=Base_pb2.GRIPPER_POSITION)
         cmd.gripper.finger.add(finger_identifier=FINGER_ID, value=float(position))
         t0 = time.monotonic()

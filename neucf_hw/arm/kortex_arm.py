@@ -19,7 +19,7 @@ from ..kortex.session import SessionManager
 from ..kortex.transport import TcpTransport, UdpTransport
 from ..pb import Base_pb2, BaseCyclic_pb2, Common_pb2, ControlConfig_pb2, Errors_pb2, ProductConfiguration_pb2
 from .driver import ArmDriver, ArmInfo, ArmLimits, FeedbackSample, MotionResult, MAX_SPEED_CM_S
-from .errors import ArmCommandError, ArmConnectionError, ArmTimeoutError, ArmMotionAborted, translate
+from .errors import ArmCommandError, ArmError, check_timeout, ArmConnectionError, ArmTimeoutError, ArmMotionAborted, translate
 from .gripper import Gripper, gripper_position_from_feedback
 from .monitor import CommandMonitor
 from .table import TableFrame
@@ -34,6 +34,9 @@ _handle_ids = itertools.count(20000)
 
 def _pose_tuple(p: Base_pb2.Pose) -> tuple[float, ...]:
     return (p.x, p.y, p.z, p.theta_x, p.theta_y, p.theta_z)
+
+
+MAX_BLENDING_RADIUS_CM = 20.0  # rounds a corner of the path; more than the table's scale is a mistake
 
 
 class KortexArm(ArmDriver):
@@ -379,8 +382,15 @@ class KortexArm(ArmDriver):
         return handle
 
     def _execute(self, action: Base_pb2.Action, wait: bool, timeout_s: float) -> Optional[MotionResult]:
+        check_timeout(timeout_s)
         self._end_stream()
-        self._call("Base.ExecuteAction", action, motion=True)
+        try:
+            self._call("Base.ExecuteAction", action, motion=True)
+        except ArmError:  # refused: there is no motion to wait for (wait_motion said so only after its timeout)
+            with self._events:
+                if self._motion_handle == action.handle.identifier:
+                    self._motion_handle = None
+            raise
         return self.wait_motion(timeout_s) if wait else None
 
     def home(self, timeout_s: float = 60.0) -> MotionResult:
@@ -437,8 +447,11 @@ class KortexArm(ArmDriver):
 
     def follow_path(self, points_cm: Sequence[tuple[float, float]], speed_cm_s: float = 10.0,
                     blending_radius_cm: float = 0.0, wait: bool = True, timeout_s: float = 120.0) -> Optional[MotionResult]:
-        if not points_cm:
+        if not len(points_cm):
             raise ValueError("follow_path needs at least one point")
+        if not (isinstance(blending_radius_cm, (int, float)) and 0.0 <= blending_radius_cm <= MAX_BLENDING_RADIUS_CM):
+            raise ArmCommandError(f"blending_radius_cm {blending_radius_cm!r} must be a length in [0, "
+                                  f"{MAX_BLENDING_RADIUS_CM:g}] cm", sub_code="INVALID_PARAM")
         self._check_speed(speed_cm_s)
         for i, (x, y) in enumerate(points_cm):
             self._check_target(x, y, what=f"path point {i}")
@@ -574,6 +587,7 @@ class KortexArm(ArmDriver):
             raise ArmTimeoutError(f"notifications not handled within {timeout_s:g} s", sub_code="METHOD_TIMEOUT")
 
     def wait_motion(self, timeout_s: float = 60.0) -> MotionResult:
+        check_timeout(timeout_s)
         handle = self._motion_handle
         if handle is None:
             raise ArmCommandError("no motion has been started", sub_code="CONTROL_NO_ACTION")

@@ -115,3 +115,37 @@ def test_a_stream_the_connection_was_lost_under_starts_again_from_rest_and_says_
         assert arm.set_velocity(0.0, 10.0) == pytest.approx((0.0, 1.25))  # from rest, as the arm now is
     finally:
         arm.close()
+
+
+def test_bad_path_and_wait_arguments_are_refused_before_anything_is_sent(emu) -> None:
+    from neucf_hw.arm import ArmCommandError
+
+    arm = open_arm(emu.url)
+    try:
+        for radius in (float("nan"), -1.0, 1e9):  # NaN went to the arm and crashed the emulator (SIGSEGV)
+            with pytest.raises(ArmCommandError, match="blending_radius_cm"):
+                arm.follow_path([(20, 10), (22, 12), (24, 10)], blending_radius_cm=radius, wait=False)
+        for timeout in (float("nan"), -1.0, float("inf")):
+            with pytest.raises(ArmCommandError, match="timeout_s"):
+                arm.move_to(20.0, 12.0, timeout_s=timeout)
+            with pytest.raises(ArmCommandError, match="timeout_s"):
+                arm.gripper(1.0, timeout_s=timeout)
+        assert emu.core.arm.busy is False and not emu.core.arm.active_motion_id
+        with pytest.raises(ArmCommandError):  # refused by the arm (too fast): no motion to wait for
+            arm.move_joints([0, 343.96, 75, 0, 300, 0], speed_deg_s=1e9, wait=False)
+        t0 = time.monotonic()
+        with pytest.raises(ArmCommandError, match="no motion has been started"):
+            arm.wait_motion(3.0)
+        assert time.monotonic() - t0 < 0.5  # it waited out the 3 s, then blamed the motion
+    finally:
+        arm.close()
+
+
+def test_the_emulator_refuses_a_nan_blending_radius_from_any_client(emu) -> None:
+    """Safety limits hold whatever a client sends: the waypoint check, not the planner, meets it."""
+    from kortex_emulator.robot.validation import CartesianWaypoint
+
+    pose = emu.core.arm.tool_pose()
+    wps = [CartesianWaypoint(pose=list(pose), blending_radius=float("nan")) for _ in range(3)]
+    problems = emu.core.arm.validate_waypoints(wps, "cartesian")
+    assert problems and problems[0][1] == "INVALID_PARAM" and "blending radius nan" in problems[0][2], problems
