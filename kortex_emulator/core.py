@@ -178,7 +178,10 @@ class EmulatorCore:
         self.publish_pending()
 
     def _connection_timeout(self, session: Session) -> None:
+        """The robot stops any movement the silent session started: its motion, and what services
+        run for it (a playing sequence, through the session hooks' "silent" event)."""
         self._release(session, "went silent")
+        self.run_session_hooks("silent", session)
 
     def _release(self, session: Session, why: str) -> None:
         """Stop the motion ``session`` started and give back low-level control it held."""

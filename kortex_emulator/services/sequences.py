@@ -289,9 +289,10 @@ class Sequences:
         self.core.notifier.publish(SEQUENCE_TOPIC, note)
 
     def on_session(self, event: str, session: Session) -> None:
-        """A sequence stops with the session that played it (core.session_hooks)."""
+        """A sequence stops with the session that played it: when it closes, or goes silent past its
+        connection timeout (core.session_hooks)."""
         with self._lock:
-            if event == "logout" and self.playing is not None and self.playing.session is session:
+            if event in ("logout", "silent") and self.playing is not None and self.playing.session is session:
                 self._abort("CONTROL_MANUAL_STOP")
 
     # ------------------------------------------------------------------ delays

@@ -60,7 +60,9 @@ class UserProfiles:
         return Base_pb2.UserList(user_handles=[p.handle for p in self.users.profiles()])
 
     def on_session(self, event: str, session: Session) -> None:
-        """LOGGED_IN / LOGGED_OUT on the User topic (core.session_hooks)."""
+        """LOGGED_IN / LOGGED_OUT on the User topic (core.session_hooks; a silent session is still in)."""
+        if event not in ("login", "logout"):
+            return
         kind = Base_pb2.LOGGED_IN if event == "login" else Base_pb2.LOGGED_OUT
         note = Base_pb2.UserNotification(user_event=kind)
         note.modified_user.CopyFrom(self.users.handle_of(session.username))

@@ -260,3 +260,27 @@ def test_a_sequence_stops_with_the_session_that_played_it(emu, client):
     client.settle(emu)
     assert [e for e, _ in events(notes)] == [S.SEQUENCE_STARTED, S.SEQUENCE_TASK_STARTED, S.SEQUENCE_ABORTED]
     assert not emu.core.arm.busy and not emu.core.sequence_playing
+
+
+def test_a_sequence_stops_when_the_session_that_played_it_goes_silent(emu, client):
+    """Kortex: after the connection timeout the robot stops any movement the session started. A
+    looping sequence went on (its next task started freely) until the socket closed."""
+    import time
+
+    notes = client.record("OnNotificationSequenceInfoTopic", Base_pb2.SequenceInfoNotification)
+    handle = client.call("Base.CreateSequence", sequence(delay(2), joints([0, 30, 100, 0, 300, 0])),
+                         Base_pb2.SequenceHandle)
+    player = Client(emu, connection_timeout_ms=200)
+    played = Base_pb2.AdvancedSequenceHandle(in_loop=True)
+    played.handle.CopyFrom(handle)
+    player.call("Base.PlayAdvancedSequence", played)
+    emu.core.clock.advance(0.5)
+    player.session._stop.set()  # keep the socket, stop all traffic (a hung client)
+    time.sleep(0.5)
+    emu.core.sessions.check()
+    emu.core.clock.advance(5.0)
+    client.settle(emu)
+    assert not emu.core.sequence_playing and not emu.core.arm.busy, events(notes)
+    assert S.SEQUENCE_ABORTED in [e for e, _ in events(notes)]
+    assert np.abs(emu.core.robot_snapshot().qd).max() < 1e-6
+    player.router.close()
