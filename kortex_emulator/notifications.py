@@ -15,7 +15,12 @@ from typing import Optional
 from google.protobuf.message import Message as PbMessage
 
 from neucf_hw.kortex import codec
+from neucf_hw.kortex.errors import KortexError
+from neucf_hw.pb import Errors_pb2
 from neucf_hw.kortex.server import Connection
+
+MAX_PER_CONNECTION = 1024  # subscriptions one connection may hold (a client subscribes to a few topics)
+MAX_SUBSCRIPTIONS = 0xFFFF - 1  # handles are 16 bits, 0 excluded
 
 log = logging.getLogger(__name__)
 
@@ -38,7 +43,15 @@ class Notifier:
         self._thread.start()
 
     def subscribe(self, conn: Connection, topic_uid: int) -> int:
+        """A new subscription's handle (16 bits, never 0). Refused past MAX_PER_CONNECTION for one
+        connection, or when every handle is taken: looking for a free one then never ended, holding
+        the lock every publish needs (Stop's among them)."""
         with self._lock:
+            if sum(1 for s in self._subs.values() if s.conn is conn) >= MAX_PER_CONNECTION or \
+                    len(self._subs) >= MAX_SUBSCRIPTIONS:
+                raise KortexError(f"too many notification subscriptions (at most {MAX_PER_CONNECTION} per "
+                                  f"connection, {MAX_SUBSCRIPTIONS} in all); unsubscribe first",
+                                  Errors_pb2.ERROR_PROTOCOL_SERVER, Errors_pb2.VALUE_IS_ABOVE_MAXIMUM)
             handle = 0
             while handle == 0 or handle in self._subs:
                 handle = next(self._ids) & 0xFFFF

@@ -27,6 +27,9 @@ from neucf_hw.kortex.errors import KortexError
 from neucf_hw.kortex.server import Connection
 from neucf_hw.pb import Errors_pb2, Session_pb2
 
+MAX_SESSIONS = 1024  # open at once (ids are 16 bits; each session is watched on every wake)
+MAX_SHOWN_NAME = 64  # characters of a user name an error message repeats
+
 log = logging.getLogger(__name__)
 
 WATCH_MAX_S = 1.0  # the watchdog looks at least this often, whatever the deadlines say
@@ -100,12 +103,16 @@ class SessionRegistry:
 
     # -------------------------------------------------------------- service
     def create(self, conn: Connection, info: Session_pb2.CreateSessionInfo) -> Session:
-        if info.username not in self.credentials:
-            raise KortexError(f"user {info.username!r} does not exist", Errors_pb2.ERROR_PROTOCOL_SERVER,
+        shown = repr(info.username[:MAX_SHOWN_NAME]) + ("..." if len(info.username) > MAX_SHOWN_NAME else "")
+        if info.username not in self.credentials:  # the name is not echoed whole: a reply must fit a datagram
+            raise KortexError(f"user {shown} does not exist", Errors_pb2.ERROR_PROTOCOL_SERVER,
                               Errors_pb2.USER_NOT_FOUND)
         if self.credentials[info.username] != info.password:
-            raise KortexError(f"wrong password for user {info.username!r}", Errors_pb2.ERROR_PROTOCOL_SERVER,
+            raise KortexError(f"wrong password for user {shown}", Errors_pb2.ERROR_PROTOCOL_SERVER,
                               Errors_pb2.INVALID_PASSWORD)
+        if len(self._sessions) >= MAX_SESSIONS:  # a free id was looked for forever once all were taken
+            raise KortexError(f"too many sessions open (at most {MAX_SESSIONS}); close one first",
+                              Errors_pb2.ERROR_PROTOCOL_SERVER, Errors_pb2.VALUE_IS_ABOVE_MAXIMUM)
         old = self.session_of(conn)
         if old is not None:  # a second CreateSession on one connection replaces the first
             self.close(old, "replaced by a new CreateSession")

@@ -52,7 +52,8 @@ class SessionManager:
             self.router.call(CREATE_SESSION, info, timeout=timeout)
         except KortexServerError as exc:
             raise KortexSessionError(
-                f"{self.router.name} refused the session for user {username!r}: {exc.message}",
+                f"{self.router.name} refused the session for user {username[:64]!r}"
+                f"{'...' if len(username) > 64 else ''}: {exc.message}",
                 exc.error_code,
                 exc.sub_code,
             ) from None

@@ -1,0 +1,53 @@
+"""What one client cannot take from the others (found by an audit): every notification handle, every
+session id, or a reply too long for a datagram."""
+from __future__ import annotations
+
+import pytest
+
+from kortex_emulator import notifications, sessions
+from neucf_hw.kortex.errors import KortexServerError, KortexSessionError
+from neucf_hw.pb import Base_pb2, Common_pb2, Errors_pb2
+
+from emu_client import Client
+
+
+def subscribe(client: Client) -> int:
+    return client.call("Base.OnNotificationArmStateTopic", Common_pb2.NotificationOptions(),
+                       Common_pb2.NotificationHandle).identifier
+
+
+def test_subscriptions_past_the_cap_are_refused_and_the_arm_still_answers(emu, monkeypatch) -> None:
+    """At 65,536 subscriptions the search for a free handle never ended, under the lock every publish
+    needs: CreateSession and Stop from anyone went unanswered for good."""
+    monkeypatch.setattr(notifications, "MAX_PER_CONNECTION", 3)
+    greedy, other = Client(emu), Client(emu)
+    try:
+        assert len({subscribe(greedy) for _ in range(3)}) == 3
+        with pytest.raises(KortexServerError) as refused:
+            subscribe(greedy)
+        assert refused.value.sub_code == Errors_pb2.VALUE_IS_ABOVE_MAXIMUM and "unsubscribe first" in str(refused.value)
+        assert subscribe(other) > 0
+        other.call("Base.Stop")
+    finally:
+        greedy.close()
+        other.close()
+
+
+def test_sessions_past_the_cap_are_refused(emu, monkeypatch) -> None:
+    monkeypatch.setattr(sessions, "MAX_SESSIONS", len(emu.core.sessions.sessions()) + 1)
+    first = Client(emu)
+    try:
+        with pytest.raises(KortexSessionError) as refused:
+            Client(emu)
+        assert refused.value.sub_code == Errors_pb2.VALUE_IS_ABOVE_MAXIMUM and "close one first" in str(refused.value)
+    finally:
+        first.close()
+
+
+def test_a_long_user_name_is_not_echoed_whole_so_a_udp_peer_keeps_its_answers(emu) -> None:
+    """A 17,000-character name made a 68 KB error reply: too long for UDP, which then marked the
+    peer closed, and its cyclic feedback went unanswered for the emulator's life."""
+    with pytest.raises(KortexSessionError) as refused:
+        Client(emu, user="\x01" * 17000, udp=True)
+    assert refused.value.sub_code == Errors_pb2.USER_NOT_FOUND and len(str(refused.value)) < 1000  # was 68,381
+    Client(emu, udp=True).close()  # the same kind of peer, served
