@@ -36,6 +36,8 @@ def _pose_tuple(p: Base_pb2.Pose) -> tuple[float, ...]:
     return (p.x, p.y, p.z, p.theta_x, p.theta_y, p.theta_z)
 
 
+PLANE_TOLERANCE_CM = 0.5  # how far below the table's plane a joint target may put the tool
+CLEAR_OF_TABLE_CM = 5.0  # above the plane by less, a joint target must put the tool over the table
 MAX_BLENDING_RADIUS_CM = 20.0  # rounds a corner of the path; more than the table's scale is a mistake
 
 
@@ -366,6 +368,21 @@ class KortexArm(ArmDriver):
                 f"[{self.margin_cm:g}, {w - self.margin_cm:g}] x [{self.margin_cm:g}, {h - self.margin_cm:g}] cm",
                 sub_code="CONTROL_OUTSIDE_WORKSPACE", hint="Targets must lie on the table, away from its edges")
 
+    def _check_joint_target(self, target: Base_pb2.JointAngles) -> None:
+        """Where joint angles put the tool, by the arm's own forward kinematics: never below the
+        table's plane, and near its height only over the table (joint angles had no check at all:
+        a move_joints ended 32.5 cm below the plane, another off the table)."""
+        pose = self._call("Base.ComputeForwardKinematics", target, Base_pb2.Pose)
+        x, y = self.table.to_table(pose.x, pose.y)
+        below_cm = 100.0 * (self.table.plane_z_m - pose.z)
+        if below_cm > PLANE_TOLERANCE_CM:
+            raise ArmCommandError(f"those joint angles put the tool {below_cm:.1f} cm below the table's plane",
+                                  sub_code="CONTROL_OUTSIDE_WORKSPACE", hint="The tool would meet the table")
+        if -below_cm < CLEAR_OF_TABLE_CM and not self.table.inside(x, y, self.margin_cm):
+            raise ArmCommandError(f"those joint angles put the tool at table ({x:.1f}, {y:.1f}) cm, off the table "
+                                  f"at its height", sub_code="CONTROL_OUTSIDE_WORKSPACE",
+                                  hint=f"Off the table the tool must be {CLEAR_OF_TABLE_CM:g} cm above its plane")
+
     def _check_speed(self, speed_cm_s: float) -> None:
         if not (math.isfinite(speed_cm_s) and speed_cm_s > 0):
             raise ArmCommandError(f"speed {speed_cm_s} cm/s must be a positive number", sub_code="CONTROL_INVALID_SPEED")
@@ -425,11 +442,14 @@ class KortexArm(ArmDriver):
                                   sub_code="CONTROL_ACTUATOR_COUNT_MISMATCH")
         if not (math.isfinite(speed_deg_s) and speed_deg_s > 0):
             raise ArmCommandError(f"joint speed {speed_deg_s} deg/s must be positive", sub_code="CONTROL_INVALID_SPEED")
+        target = Base_pb2.JointAngles()
+        for i, a in enumerate(angles):
+            target.joint_angles.add(joint_identifier=i, value=a % 360.0)
+        self._check_joint_target(target)
         action = Base_pb2.Action(name="neucf move_joints")
         action.handle.CopyFrom(self._new_handle(Base_pb2.REACH_JOINT_ANGLES))
         cja = action.reach_joint_angles
-        for i, a in enumerate(angles):
-            cja.joint_angles.joint_angles.add(joint_identifier=i, value=a % 360.0)
+        cja.joint_angles.CopyFrom(target)
         cja.constraint.type = Base_pb2.JOINT_CONSTRAINT_SPEED
         cja.constraint.value = speed_deg_s
         return self._execute(action, wait, timeout_s)

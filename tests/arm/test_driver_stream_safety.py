@@ -149,3 +149,19 @@ def test_the_emulator_refuses_a_nan_blending_radius_from_any_client(emu) -> None
     wps = [CartesianWaypoint(pose=list(pose), blending_radius=float("nan")) for _ in range(3)]
     problems = emu.core.arm.validate_waypoints(wps, "cartesian")
     assert problems and problems[0][1] == "INVALID_PARAM" and "blending radius nan" in problems[0][2], problems
+
+
+def test_joint_targets_are_checked_where_they_put_the_tool(emu) -> None:
+    from neucf_hw.arm import ArmCommandError
+
+    arm = open_arm(emu.url)
+    try:
+        with pytest.raises(ArmCommandError, match="cm below the table's plane"):  # it went 32.5 cm below
+            arm.move_joints([4.8, -114.5, 36.8, 82.5, 32.5, 123.5], speed_deg_s=40)
+        assert not emu.core.arm.busy
+        arm.move_to(26.0, 4.0)
+        joints = arm.joint_angles()
+        assert arm.move_joints(joints, speed_deg_s=30).ok  # the runner's way back to the start
+        assert arm.move_joints([90, 343.96, 75, 0, 300, 0], speed_deg_s=30).ok  # off the table, 45 cm above it
+    finally:
+        arm.close()
