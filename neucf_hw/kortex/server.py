@@ -130,6 +130,25 @@ def validate_request(msg: codec.Message) -> None:
 #: ``udp_timing(arrived, received, sent)``: wall-clock (time.time) seconds of a datagram's kernel
 #: arrival, of its receipt by the UDP thread and of the reply's send (the stall log's seam).
 UdpTiming = Callable[[float, float, float], None]
+SEND_TIMEOUT_S = 2  # a peer that takes nothing for this long is dropped, not waited for
+
+
+def _sender(sock: socket.socket) -> Callable[[bytes], None]:
+    """How a TCP peer is sent to. One that does not read fills its socket's buffer; a send then
+    waits SEND_TIMEOUT_S at most (SO_SNDTIMEO), and the connection is shut down: notifications go
+    out on one thread for every client, and one peer that did not read froze them for all."""
+    def send(frame: bytes) -> None:
+        try:
+            sock.sendall(frame)
+        except OSError:
+            try:
+                sock.shutdown(socket.SHUT_RDWR)  # its reader sees the end: the session closes, its motion stops
+            except OSError:
+                pass
+            raise
+    return send
+
+
 _SO_TIMESTAMPNS = 35  # Linux: kernel receive timestamps (struct timespec) as ancillary data
 
 
@@ -267,7 +286,8 @@ class KortexServer:
             except OSError:
                 return
             sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-            conn = Connection("tcp", (addr[0], addr[1]), sock.sendall)
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDTIMEO, struct.pack("ll", int(SEND_TIMEOUT_S), 0))
+            conn = Connection("tcp", (addr[0], addr[1]), _sender(sock))
             with self._lock:
                 self._conns[conn.id] = (conn, sock)
                 self.stats["connections"] += 1

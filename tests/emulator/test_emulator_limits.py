@@ -51,3 +51,40 @@ def test_a_long_user_name_is_not_echoed_whole_so_a_udp_peer_keeps_its_answers(em
         Client(emu, user="\x01" * 17000, udp=True)
     assert refused.value.sub_code == Errors_pb2.USER_NOT_FOUND and len(str(refused.value)) < 1000  # was 68,381
     Client(emu, udp=True).close()  # the same kind of peer, served
+
+
+def test_a_client_that_never_reads_is_dropped_and_the_others_get_their_notifications(emu) -> None:
+    """Notifications go out on one thread for all clients: a peer that stopped reading blocked it in
+    a send, and nobody got a notification until that peer closed its socket."""
+    import socket
+    import time
+
+    from neucf_hw.kortex import codec
+    from neucf_hw.kortex.framing import encode_tcp
+    from neucf_hw.kortex.ids import uid
+    from neucf_hw.pb import Session_pb2
+
+    hung = socket.socket()
+    hung.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)  # before connecting: a small window
+    hung.connect(("127.0.0.1", emu.port))
+    login = Session_pb2.CreateSessionInfo(username="admin", password="admin", session_inactivity_timeout=60000,
+                                          connection_inactivity_timeout=60000)
+    hung.sendall(encode_tcp(codec.request(uid("Session.CreateSession"), 0, 1, login.SerializeToString())))
+    options = Common_pb2.NotificationOptions().SerializeToString()
+    for mid in range(2, 1000):  # many subscriptions, then it reads nothing more
+        hung.sendall(encode_tcp(codec.request(uid("Base.OnNotificationActionTopic"), 0, mid, options)))
+    watcher = Client(emu)
+    try:
+        watcher.subscribe_actions()
+        for k in range(150):  # each publishes action notifications to the hung peer's 998 subscriptions too
+            angles = Base_pb2.ConstrainedJointAngles()
+            for i, v in enumerate([0, 10 + (k % 2) * 5, 80, 0, 300, 0]):
+                angles.joint_angles.joint_angles.add(joint_identifier=i, value=v)
+            watcher.call("Base.PlayJointTrajectory", angles)
+        deadline = time.monotonic() + 10.0
+        while len(watcher.events) < 150 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert len(watcher.events) >= 150, len(watcher.events)
+    finally:
+        watcher.close()
+        hung.close()
