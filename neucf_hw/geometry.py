@@ -53,6 +53,27 @@ def _default_matrix() -> np.ndarray:
     return np.array([[0.0, 0.01, 0.085], [0.01, 0.0, -0.26]])
 
 
+MAX_TABLE_SIDE_CM = 300.0  # a table the arm's reach (about 76 cm) could cover, with room to spare
+TOOL_DOWN_TOLERANCE_DEG = 10.0
+
+
+def _check_table_size(size: tuple[float, float]) -> None:
+    """Both sides finite and in (0, MAX_TABLE_SIDE_CM]: the workspace checks rest on them (a size
+    of 1e6 turned them off, NaN made the edge guard never act)."""
+    if len(size) != 2 or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                 and 0.0 < v <= MAX_TABLE_SIDE_CM for v in size):
+        raise TableFrameError(f"table_size_cm {list(size)} must be two lengths in (0, {MAX_TABLE_SIDE_CM:g}] cm")
+
+
+def _check_tool_down(theta: tuple[float, float, float]) -> None:
+    """Finite angles that point the tool down (theta_x +-180, theta_y 0, within 10 degrees; any
+    heading theta_z): every Cartesian target is sent with them."""
+    if len(theta) != 3 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in theta) or \
+            abs(abs(theta[0]) - 180.0) > TOOL_DOWN_TOLERANCE_DEG or abs(theta[1]) > TOOL_DOWN_TOLERANCE_DEG:
+        raise TableFrameError(f"tool_theta_deg {list(theta)} must point the tool down: theta_x 180 and theta_y 0 "
+                              f"(within {TOOL_DOWN_TOLERANCE_DEG:g} degrees), e.g. {list(TOOL_DOWN_DEG)}")
+
+
 @dataclass(frozen=True)
 class TableFrame:
     matrix: np.ndarray = field(default_factory=_default_matrix)  # (2, 3): [x_b, y_b] = M @ [x_cm, y_cm, 1]
@@ -73,6 +94,8 @@ class TableFrame:
             raise TableFrameError(f"table_to_base.matrix translation {m[:, 2].tolist()} m is beyond 3 m")
         if not math.isfinite(self.plane_z_m) or abs(self.plane_z_m) > 2.0:
             raise TableFrameError(f"table_to_base.plane_z_m {self.plane_z_m} must be a finite height within 2 m")
+        _check_table_size(self.table_size_cm)
+        _check_tool_down(self.tool_theta_deg)
         object.__setattr__(self, "matrix", m)
         object.__setattr__(self, "_linear", tuple(float(v) for v in m[:, :2].ravel()))
         object.__setattr__(self, "_offset", (float(m[0, 2]), float(m[1, 2])))

@@ -114,3 +114,16 @@ def test_load_errors(tmp_path) -> None:
     none.write_text('{"version": 1}')
     with pytest.raises(TableFrameError, match="no 'table_to_base' block"):
         load_table_frame(none)
+
+
+@pytest.mark.parametrize("fields, message", [
+    ({"table_size_cm": [1e6, 1e6]}, "table_size_cm .* must be two lengths in \\(0, 300\\] cm"),  # the checks off
+    ({"table_size_cm": [float("nan"), 47]}, "table_size_cm"),  # the edge guard never acted
+    ({"table_size_cm": [-52, 47]}, "table_size_cm"),
+    ({"tool_theta_deg": [0, 0, 0]}, "must point the tool down"),  # the tool pointing up
+    ({"tool_theta_deg": [float("nan"), 0, -90]}, "must point the tool down"),  # sent with every target
+])
+def test_the_rest_of_a_table_frame_is_checked_too(fields, message) -> None:
+    block = {"matrix": [[0.0, 0.01, 0.085], [0.01, 0.0, -0.26]], "plane_z_m": 0.0, **fields}
+    with pytest.raises(TableFrameError, match=message):
+        TableFrame.from_mapping(block)
