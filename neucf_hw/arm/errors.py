@@ -2,6 +2,9 @@
 sentence a lab user understands, what went wrong and what to do."""
 from __future__ import annotations
 
+import math
+import numbers
+
 from ..kortex.errors import (KortexConnectionError, KortexError, KortexServerError, KortexSessionError,
                              KortexTimeoutError)
 
@@ -77,3 +80,9 @@ def check_timeout(timeout_s: float) -> None:
     if isinstance(timeout_s, bool) or not isinstance(timeout_s, (int, float)) or not 0.0 <= timeout_s < float("inf"):
         raise ArmCommandError(f"timeout_s {timeout_s!r} must be a finite number of seconds >= 0",
                               sub_code="INVALID_PARAM")
+
+
+def finite(value: object) -> bool:
+    """A real, finite number (numpy's too; not a bool, not a string): what every command argument
+    must be (``math.isfinite('1')`` raised a TypeError that named no argument)."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)

@@ -16,13 +16,12 @@ Commands go through ``Base.SendGripperCommand`` (GRIPPER_POSITION). Waiting poll
 """
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 from typing import Callable, Optional
 
 from ..pb import Base_pb2, BaseCyclic_pb2
-from .errors import ArmCommandError, ArmTimeoutError, check_timeout
+from .errors import ArmCommandError, ArmTimeoutError, check_timeout, finite
 
 GRIPPER_OPEN = 0.0
 GRIPPER_CLOSED = 1.0
@@ -72,7 +71,7 @@ class Gripper:
     def __call__(self, position: float, wait: bool = True, timeout_s: float = 10.0,
                  tolerance: float = POSITION_TOLERANCE) -> Optional[GripperResult]:
         """Move the fingers to ``position`` (0 open .. 1 closed) at the gripper's rated speed."""
-        if not (isinstance(position, (int, float)) and not isinstance(position, bool) and math.isfinite(position)
+        if not (finite(position)
                 and 0.0 <= position <= 1.0):
             raise _position_error(position)
         if wait:

@@ -19,7 +19,7 @@ from ..kortex.session import SessionManager
 from ..kortex.transport import TcpTransport, UdpTransport
 from ..pb import Base_pb2, BaseCyclic_pb2, Common_pb2, ControlConfig_pb2, Errors_pb2, ProductConfiguration_pb2
 from .driver import ArmDriver, ArmInfo, ArmLimits, FeedbackSample, MotionResult, MAX_SPEED_CM_S
-from .errors import ArmCommandError, ArmError, check_timeout, ArmConnectionError, ArmTimeoutError, ArmMotionAborted, translate
+from .errors import ArmCommandError, ArmError, check_timeout, finite, ArmConnectionError, ArmTimeoutError, ArmMotionAborted, translate
 from .gripper import Gripper, gripper_position_from_feedback
 from .monitor import CommandMonitor
 from .table import TableFrame
@@ -298,7 +298,7 @@ class KortexArm(ArmDriver):
         self._held_feedback = payload or None
 
     def _feedback_by(self, udp: Optional[Router], deadline_s: float) -> BaseCyclic_pb2.Feedback:
-        if not (math.isfinite(deadline_s) and deadline_s > 0):
+        if not (finite(deadline_s) and deadline_s > 0):
             raise ValueError(f"feedback deadline {deadline_s} s must be a positive number")
         if udp is None:
             return self._call("BaseCyclic.RefreshFeedback", response_type=BaseCyclic_pb2.Feedback, timeout=deadline_s)
@@ -359,7 +359,7 @@ class KortexArm(ArmDriver):
 
     # ============================================================= motion
     def _check_target(self, x_cm: float, y_cm: float, what: str = "target") -> None:
-        if not (math.isfinite(x_cm) and math.isfinite(y_cm)):
+        if not (finite(x_cm) and finite(y_cm)):
             raise ArmCommandError(f"{what} ({x_cm}, {y_cm}) is not a finite position", sub_code="INVALID_PARAM")
         if not self.table.inside(x_cm, y_cm, self.margin_cm):
             w, h = self.table.table_size_cm
@@ -384,7 +384,7 @@ class KortexArm(ArmDriver):
                                   hint=f"Off the table the tool must be {CLEAR_OF_TABLE_CM:g} cm above its plane")
 
     def _check_speed(self, speed_cm_s: float) -> None:
-        if not (math.isfinite(speed_cm_s) and speed_cm_s > 0):
+        if not (finite(speed_cm_s) and speed_cm_s > 0):
             raise ArmCommandError(f"speed {speed_cm_s} cm/s must be a positive number", sub_code="CONTROL_INVALID_SPEED")
         if speed_cm_s > self.max_speed_cm_s + 1e-9:
             raise ArmCommandError(f"speed {speed_cm_s:.1f} cm/s is above the limit {self.max_speed_cm_s:g} cm/s",
@@ -436,15 +436,15 @@ class KortexArm(ArmDriver):
 
     def move_joints(self, angles_deg: Sequence[float], speed_deg_s: float = 20.0, wait: bool = True,
                     timeout_s: float = 60.0) -> Optional[MotionResult]:
-        angles = [float(a) for a in angles_deg]
-        if len(angles) != 6 or not all(math.isfinite(a) for a in angles):
+        angles = list(angles_deg) if isinstance(angles_deg, (list, tuple)) or hasattr(angles_deg, "tolist") else []
+        if len(angles) != 6 or not all(finite(a) for a in angles):
             raise ArmCommandError(f"move_joints needs 6 finite angles, got {angles_deg!r}",
                                   sub_code="CONTROL_ACTUATOR_COUNT_MISMATCH")
-        if not (math.isfinite(speed_deg_s) and speed_deg_s > 0):
+        if not (finite(speed_deg_s) and speed_deg_s > 0):
             raise ArmCommandError(f"joint speed {speed_deg_s} deg/s must be positive", sub_code="CONTROL_INVALID_SPEED")
         target = Base_pb2.JointAngles()
         for i, a in enumerate(angles):
-            target.joint_angles.add(joint_identifier=i, value=a % 360.0)
+            target.joint_angles.add(joint_identifier=i, value=float(a) % 360.0)
         self._check_joint_target(target)
         action = Base_pb2.Action(name="neucf move_joints")
         action.handle.CopyFrom(self._new_handle(Base_pb2.REACH_JOINT_ANGLES))
@@ -490,7 +490,7 @@ class KortexArm(ArmDriver):
         return self._execute(action, wait, timeout_s)
 
     def set_velocity(self, vx_cm_s: float, vy_cm_s: float) -> tuple[float, float]:
-        if not (math.isfinite(vx_cm_s) and math.isfinite(vy_cm_s)):
+        if not (finite(vx_cm_s) and finite(vy_cm_s)):
             raise ArmCommandError(f"velocity ({vx_cm_s}, {vy_cm_s}) is not finite", sub_code="INVALID_PARAM")
         speed = math.hypot(vx_cm_s, vy_cm_s)
         if speed > self.max_speed_cm_s:

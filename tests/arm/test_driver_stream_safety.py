@@ -165,3 +165,18 @@ def test_joint_targets_are_checked_where_they_put_the_tool(emu) -> None:
         assert arm.move_joints([90, 343.96, 75, 0, 300, 0], speed_deg_s=30).ok  # off the table, 45 cm above it
     finally:
         arm.close()
+
+
+def test_arguments_of_the_wrong_type_are_named_not_raised_as_a_bare_type_error() -> None:
+    import numpy as np
+
+    from neucf_hw.arm import ArmCommandError
+
+    arm = KortexArm(parse_arm_url("kortex://127.0.0.1"), connect=False)  # refused before anything is sent
+    for call in (lambda: arm.set_velocity("1", 0.0), lambda: arm.set_velocity(True, 0.0),
+                 lambda: arm.move_to("10", 10.0), lambda: arm.move_to(10.0, 10.0, speed_cm_s="fast"),
+                 lambda: arm.move_joints("123456"), lambda: arm.move_joints([0, 0, 0, 0, 0, "0"])):
+        with pytest.raises(ArmCommandError):
+            call()
+    with pytest.raises(ArmCommandError, match="outside the table"):  # numpy numbers are numbers
+        arm.move_to(np.float32(100.0), np.float64(10.0))
