@@ -61,6 +61,9 @@ def joint_angles_msg(angles_deg) -> Base_pb2.JointAngles:
     return out
 
 
+MAX_WAYPOINTS = 1000  # in one waypoint list (the paper's paths have tens)
+
+
 def invalid(message: str, sub: int = Errors_pb2.INVALID_PARAM) -> KortexError:
     return KortexError(message, Errors_pb2.ERROR_DEVICE, sub)
 
@@ -205,9 +208,12 @@ class BaseService:
                                            duration_s=duration)
 
     def _waypoints(self, wl: Base_pb2.WaypointList):
-        kinds = {w.WhichOneof("type_of_waypoint") for w in wl.waypoints}
         if not wl.waypoints:
             raise invalid("the waypoint list is empty")
+        if len(wl.waypoints) > MAX_WAYPOINTS:  # checked under the robot's lock: 40,000 held Stop up 1.8 s
+            raise invalid(f"{len(wl.waypoints)} waypoints; at most {MAX_WAYPOINTS} in one list",
+                          Errors_pb2.VALUE_IS_ABOVE_MAXIMUM)
+        kinds = {w.WhichOneof("type_of_waypoint") for w in wl.waypoints}
         if None in kinds:
             raise invalid("a waypoint has neither angular_waypoint nor cartesian_waypoint")
         if len(kinds) > 1:

@@ -457,6 +457,9 @@ class KortexArm(ArmDriver):
     def move_to_pose(self, pose: Sequence[float], speed_m_s: float = 0.1, wait: bool = True,
                      timeout_s: float = 60.0) -> Optional[MotionResult]:
         """Reach a base-frame pose (m, deg); the table workspace check does not apply (bring-up use)."""
+        if len(pose) != 6 or not all(finite(v) for v in pose):  # NaN went to the arm
+            raise ArmCommandError(f"pose {list(pose)!r} must be 6 finite numbers (x, y, z m; theta_x, theta_y, "
+                                  f"theta_z deg)", sub_code="INVALID_PARAM")
         self._check_speed(speed_m_s * 100.0)
         action = Base_pb2.Action(name="neucf move_to_pose")
         action.handle.CopyFrom(self._new_handle(Base_pb2.REACH_POSE))

@@ -180,3 +180,11 @@ def test_arguments_of_the_wrong_type_are_named_not_raised_as_a_bare_type_error()
             call()
     with pytest.raises(ArmCommandError, match="outside the table"):  # numpy numbers are numbers
         arm.move_to(np.float32(100.0), np.float64(10.0))
+
+
+def test_a_pose_with_nan_is_not_sent() -> None:
+    from neucf_hw.arm import ArmCommandError
+
+    arm = KortexArm(parse_arm_url("kortex://127.0.0.1"), connect=False)
+    with pytest.raises(ArmCommandError, match="must be 6 finite numbers"):
+        arm.move_to_pose([0.4, 0.0, float("nan"), 180.0, 0.0, 90.0])

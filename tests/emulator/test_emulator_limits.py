@@ -88,3 +88,23 @@ def test_a_client_that_never_reads_is_dropped_and_the_others_get_their_notificat
     finally:
         watcher.close()
         hung.close()
+
+
+def test_a_waypoint_list_past_the_cap_is_refused_before_it_is_checked(client) -> None:
+    """The list is checked under the robot's lock: 40,000 waypoints held another client's calls up
+    1.8 s (a Stop among them)."""
+    from kortex_emulator.services.base_service import MAX_WAYPOINTS
+
+    wl = Base_pb2.WaypointList()
+    for _ in range(MAX_WAYPOINTS + 1):
+        w = wl.waypoints.add().angular_waypoint
+        w.angles.extend([0.0, 343.96, 75.0, 0.0, 300.0, 0.0])
+        w.duration = 1.0
+    report = client.call("Base.ValidateWaypointList", wl, Base_pb2.WaypointValidationReport)
+    problems = report.trajectory_error_report.trajectory_error_elements
+    assert len(problems) == 1 and f"at most {MAX_WAYPOINTS} in one list" in problems[0].message
+    play = Base_pb2.Action(name="too long")
+    play.execute_waypoint_list.CopyFrom(wl)
+    with pytest.raises(KortexServerError) as refused:
+        client.call("Base.ExecuteAction", play)
+    assert refused.value.sub_code == Errors_pb2.VALUE_IS_ABOVE_MAXIMUM
