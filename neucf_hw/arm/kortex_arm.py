@@ -590,10 +590,12 @@ class KortexArm(ArmDriver):
     def stop(self) -> None:
         self._end_stream()
         self._call("Base.Stop")
+        self._stream_lost = False  # the caller has dealt with the arm: nothing left to say
 
     def estop(self) -> None:
         self._end_stream()
         self._call("Base.ApplyEmergencyStop")
+        self._stream_lost = False
 
     def clear_faults(self) -> None:
         self._call("Base.ClearFaults")

@@ -113,6 +113,11 @@ def test_a_stream_the_connection_was_lost_under_starts_again_from_rest_and_says_
         with pytest.raises(ArmConnectionError, match="lost while velocities streamed"):
             arm.set_velocity(0.0, 10.0)
         assert arm.set_velocity(0.0, 10.0) == pytest.approx((0.0, 1.25))  # from rest, as the arm now is
+        stream(arm, (0.0, 5.0), 0.3)
+        arm._router.transport._sock.shutdown(socket.SHUT_RDWR)
+        time.sleep(0.1)
+        arm.stop()  # the caller stops the arm itself: its next stream is not blamed for the loss
+        assert arm.set_velocity(0.0, 1.0) == pytest.approx((0.0, 1.0))
     finally:
         arm.close()
 
