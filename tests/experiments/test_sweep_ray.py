@@ -37,7 +37,19 @@ SKIP = {"wall_s", "trajectory", "params", "param_set"}
 
 @pytest.fixture(scope="module")
 def local_ray():
-    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    """Ray on this machine for the module. Its start is tried twice: once in a CI run here the raylet
+    never came up within Ray's own 30 s ("The current node timed out during startup"), on the same
+    code that passed the runs before and after; the tests' assertions are unchanged."""
+    for attempt in (1, 2):
+        try:
+            ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False,
+                     configure_logging=False)
+            break
+        except Exception as exc:
+            ray.shutdown()
+            if attempt == 2 or "timed out during startup" not in str(exc):
+                raise
+            print(f"local Ray did not start ({exc}); trying once more")
     yield
     ray.shutdown()
 
